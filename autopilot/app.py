@@ -152,7 +152,7 @@ class FlightCore:
             return Actuation(_MOTORS_OFF, False)
         try:
             cmd = self.controller.update(meas.t_s, meas, ref)
-            speeds = cmd.motor_speeds_rad_s.tolist()
+            speeds = list(cmd.motor_speeds_rad_s)
             if not all(map(math.isfinite, speeds)):
                 raise ValueError(f"non-finite motor speeds {speeds}")
         except Exception as exc:  # a controller fault must never crash the loop or reach the motors

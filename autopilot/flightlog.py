@@ -72,8 +72,8 @@ def command_values(cmd: Command | None) -> tuple:
     if cmd is None:
         return _NO_COMMAND
     d = cmd.diagnostics
-    return (*d.z1.tolist(), *d.z2.tolist(), *d.z3.tolist(), *d.nominal_input.tolist(), *d.sigma.tolist(),
-            *d.gain_k1.tolist(), float(cmd.thrust_n), *cmd.torque_nm.tolist(), *cmd.motor_speeds_rad_s.tolist(),
+    return (*d.z1, *d.z2, *d.z3, *d.nominal_input, *d.sigma, *d.gain_k1, float(cmd.thrust_n), *cmd.torque_nm,
+            *cmd.motor_speeds_rad_s,
             float(d.desired_roll_rad), float(d.desired_pitch_rad))
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from itertools import chain
+from operator import attrgetter
 
 import numpy as np
 
@@ -70,7 +72,13 @@ def fly_inprocess(plant_config: PlantConfig, autopilot_config: AutopilotConfig,
 def _record(t_s, before, measured, refs, cmds, after) -> FlightRecord:
     """Row k: truth and measurement at t_k, the command computed from them, the mean acceleration over the tick."""
     def rows(items, attr):
-        return np.array([getattr(x, attr) for x in items], dtype=float)
+        """(N, width) array (or (N,) for a scalar) of one field of N per-tick objects of plain floats."""
+        get = attrgetter(attr)
+        first = get(items[0])
+        if isinstance(first, (int, float)):
+            return np.fromiter(map(get, items), float, len(items))
+        width = len(first)
+        return np.fromiter(chain.from_iterable(map(get, items)), float, len(items) * width).reshape(-1, width)
 
     diags = [c.diagnostics for c in cmds]
     nominal = rows(diags, "nominal_input")

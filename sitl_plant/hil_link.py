@@ -165,17 +165,17 @@ class TickEncoder:
 
     def encode(self, t_us: int, meas: Any) -> list[bytes]:
         frame = self._encoder.frame
-        roll, pitch, yaw = meas.euler_rad.tolist()
-        p, q, r = meas.gyro_rad_s.tolist()
-        x, y, z = meas.position_ned_m.tolist()
+        roll, pitch, yaw = meas.euler_rad
+        p, q, r = meas.gyro_rad_s
+        x, y, z = meas.position_ned_m
         frames = [
             frame(ATTITUDE, t_us // 1000, roll, pitch, yaw, p, q, r),
             frame(ODOMETRY, t_us, x, y, z, *euler_to_quaternion(roll, pitch, yaw), *self._odometry_after_q()),
         ]
         if meas.gps_new_fix:
             frames.append(self._hil_gps(t_us, meas))
-        ax, ay, az = meas.accel_mps2.tolist()
-        mx, my, mz = meas.mag_gauss.tolist()
+        ax, ay, az = meas.accel_mps2
+        mx, my, mz = meas.mag_gauss
         frames.append(frame(HIL_SENSOR, t_us, ax, ay, az, p, q, r, mx, my, mz, float(meas.pressure_hpa), 0.0,
                             float(meas.pressure_altitude_m), float(meas.temperature_c), HIL_SENSOR_FIELDS, 0))
         return frames

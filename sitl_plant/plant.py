@@ -21,22 +21,29 @@ from sitl_plant.wind import WindModel
 _WIND_STREAM, _SENSOR_STREAM, _N_STREAMS = 0, 1, 2
 
 
+Vec3 = tuple[float, float, float]
+
+
 @dataclass(slots=True)
 class Truth:
-    """The plant's true state at ``t_s`` (NED world, FRD body, SI units)."""
+    """The plant's true state at ``t_s`` (NED world, FRD body, SI units).
+
+    Fields are plain float tuples (it is made every tick: no per-tick arrays); ``np.asarray`` any of them,
+    or build arrays for many ticks at once, as the in-process record and the logs do.
+    """
 
     t_s: float
-    position_ned_m: np.ndarray  # (3,)
-    velocity_ned_mps: np.ndarray  # (3,)
-    quaternion: np.ndarray  # (4,) w, x, y, z, body -> NED
-    euler_rad: np.ndarray  # (3,) roll, pitch, yaw (ZYX)
-    omega_body_rad_s: np.ndarray  # (3,) p, q, r (FRD)
-    wind_ned_mps: np.ndarray  # (3,) total wind (mean + turbulence) held over the last RK4 step
-    drag_force_ned_n: np.ndarray  # (3,) eq 22 drag at this state and wind
-    motor_speeds_rad_s: np.ndarray  # (4,) eq 13 numbering
+    position_ned_m: Vec3
+    velocity_ned_mps: Vec3
+    quaternion: tuple[float, float, float, float]  # w, x, y, z, body -> NED
+    euler_rad: Vec3  # roll, pitch, yaw (ZYX)
+    omega_body_rad_s: Vec3  # p, q, r (FRD)
+    wind_ned_mps: Vec3  # total wind (mean + turbulence) held over the last tick
+    drag_force_ned_n: Vec3  # eq 22 drag at this state and wind
+    motor_speeds_rad_s: tuple[float, float, float, float]  # eq 13 numbering
     on_ground: bool
-    mean_acceleration_ned_mps2: np.ndarray  # (3,) (v(t) - v(t - T_ctrl)) / T_ctrl over the tick just stepped
-    acceleration_ned_mps2: np.ndarray  # (3,) instantaneous dv/dt at t_s with the motors and wind held (0 at rest)
+    mean_acceleration_ned_mps2: Vec3  # (v(t) - v(t - T_ctrl)) / T_ctrl over the tick just stepped
+    acceleration_ned_mps2: Vec3  # instantaneous dv/dt at t_s with the motors and wind held (0 at rest)
 
 
 class Plant:
@@ -112,14 +119,11 @@ class Plant:
         s, wind = self._state, self._wind
         self._euler = quaternion_to_euler(s.quaternion)
         self._acceleration = self.airframe.acceleration_ned(s, wind)
-        drag = self.airframe.drag_force_ned(s.velocity_ned_mps, wind)
-        # one array, field views into it (one allocation instead of ten: this runs every tick)
-        v = np.array(s.position_ned_m + s.velocity_ned_mps + s.quaternion + self._euler + s.omega_body_rad_s
-                     + wind + drag + s.motor_speeds_rad_s + mean_acceleration + self._acceleration)
-        return Truth(t_s=self.t_s, position_ned_m=v[0:3], velocity_ned_mps=v[3:6], quaternion=v[6:10],
-                     euler_rad=v[10:13], omega_body_rad_s=v[13:16], wind_ned_mps=v[16:19],
-                     drag_force_ned_n=v[19:22], motor_speeds_rad_s=v[22:26], on_ground=s.on_ground,
-                     mean_acceleration_ned_mps2=v[26:29], acceleration_ned_mps2=v[29:32])
+        return Truth(t_s=self.t_s, position_ned_m=s.position_ned_m, velocity_ned_mps=s.velocity_ned_mps,
+                     quaternion=s.quaternion, euler_rad=self._euler, omega_body_rad_s=s.omega_body_rad_s,
+                     wind_ned_mps=wind, drag_force_ned_n=self.airframe.drag_force_ned(s.velocity_ned_mps, wind),
+                     motor_speeds_rad_s=s.motor_speeds_rad_s, on_ground=s.on_ground,
+                     mean_acceleration_ned_mps2=mean_acceleration, acceleration_ned_mps2=self._acceleration)
 
 
 __all__ = ["Plant", "Truth"]

@@ -40,23 +40,29 @@ _ROW = 22
 _BLOCK_ROWS = 1024
 
 
+Vec3 = tuple[float, float, float]
+
+
 @dataclass(slots=True)
 class Measurements:
-    """One sample of every sensor at time ``t_s`` (NED world, FRD body, SI units unless named)."""
+    """One sample of every sensor at time ``t_s`` (NED world, FRD body, SI units unless named).
+
+    Vectors are plain float tuples (one sample per tick: no per-tick arrays).
+    """
 
     t_s: float
-    position_ned_m: np.ndarray  # (3,) noisy position, NED
-    euler_rad: np.ndarray  # (3,) noisy roll, pitch, yaw (ZYX); yaw wrapped to (-pi, pi]
-    gyro_rad_s: np.ndarray  # (3,) body rates FRD
-    accel_mps2: np.ndarray  # (3,) specific force FRD (reads (0, 0, -g) at rest)
-    mag_gauss: np.ndarray  # (3,) earth magnetic field in FRD
+    position_ned_m: Vec3  # noisy position, NED
+    euler_rad: Vec3  # noisy roll, pitch, yaw (ZYX); yaw wrapped to (-pi, pi]
+    gyro_rad_s: Vec3  # body rates FRD
+    accel_mps2: Vec3  # specific force FRD (reads (0, 0, -g) at rest)
+    mag_gauss: Vec3  # earth magnetic field in FRD
     pressure_hpa: float  # static pressure
     pressure_altitude_m: float  # ISA pressure altitude of pressure_hpa, m above mean sea level
     temperature_c: float  # air temperature
     gps_lat_deg: float
     gps_lon_deg: float
     gps_alt_m: float  # m above mean sea level
-    gps_velocity_ned_mps: np.ndarray  # (3,)
+    gps_velocity_ned_mps: Vec3
     gps_new_fix: bool  # True when this sample carries a new GPS fix (at gps_rate_hz)
 
 
@@ -132,13 +138,12 @@ class Sensors:
         gyro_sd, acc_sd, mag_sd = p.gyro_noise_std_rad_s, p.accel_noise_std_mps2, p.mag_noise_std_gauss
         fx, fy, fz = rotate_to_body(quaternion, (an, ae, ad - self.gravity_mps2))
         mx, my, mz = rotate_to_body(quaternion, self._mag_ned)
-        vectors = np.array((
-            pn + pos_mean + pos_sd * z[_POS], pe + pos_mean + pos_sd * z[_POS + 1],
-            pd + pos_mean + pos_sd * z[_POS + 2],
-            roll + att_mean + att_sd * z[_ATT], pitch + att_mean + att_sd * z[_ATT + 1], noisy_yaw,
-            wx + gyro_sd * z[_GYRO], wy + gyro_sd * z[_GYRO + 1], wz + gyro_sd * z[_GYRO + 2],
-            fx + acc_sd * z[_ACC], fy + acc_sd * z[_ACC + 1], fz + acc_sd * z[_ACC + 2],
-            mx + mag_sd * z[_MAG], my + mag_sd * z[_MAG + 1], mz + mag_sd * z[_MAG + 2]))
+        position = (pn + pos_mean + pos_sd * z[_POS], pe + pos_mean + pos_sd * z[_POS + 1],
+                    pd + pos_mean + pos_sd * z[_POS + 2])
+        euler = (roll + att_mean + att_sd * z[_ATT], pitch + att_mean + att_sd * z[_ATT + 1], noisy_yaw)
+        gyro = (wx + gyro_sd * z[_GYRO], wy + gyro_sd * z[_GYRO + 1], wz + gyro_sd * z[_GYRO + 2])
+        accel = (fx + acc_sd * z[_ACC], fy + acc_sd * z[_ACC + 1], fz + acc_sd * z[_ACC + 2])
+        mag = (mx + mag_sd * z[_MAG], my + mag_sd * z[_MAG + 1], mz + mag_sd * z[_MAG + 2])
 
         altitude_amsl = p.home_alt_m - pd
         pressure = isa_pressure_hpa(altitude_amsl) + p.baro_noise_std_hpa * z[_BARO]
@@ -152,29 +157,28 @@ class Sensors:
 
         return Measurements(
             t_s=t,
-            position_ned_m=vectors[0:3],
-            euler_rad=vectors[3:6],
-            gyro_rad_s=vectors[6:9],
-            accel_mps2=vectors[9:12],
-            mag_gauss=vectors[12:15],
+            position_ned_m=position,
+            euler_rad=euler,
+            gyro_rad_s=gyro,
+            accel_mps2=accel,
+            mag_gauss=mag,
             pressure_hpa=pressure,
             pressure_altitude_m=pressure_altitude_m(pressure),
             temperature_c=p.temperature_c - ISA_LAPSE_K_PER_M * (altitude_amsl - p.home_alt_m),
             gps_lat_deg=lat,
             gps_lon_deg=lon,
             gps_alt_m=alt,
-            gps_velocity_ned_mps=gps_velocity.copy(),
+            gps_velocity_ned_mps=gps_velocity,
             gps_new_fix=new_fix,
         )
 
-    def _gps_fix(self, pn, pe, pd, velocity, z) -> tuple[float, float, float, np.ndarray]:
+    def _gps_fix(self, pn, pe, pd, velocity, z) -> tuple[float, float, float, Vec3]:
         p = self.params
         sd, vel_sd = p.gps_noise_std_m, p.gps_velocity_noise_std_mps
         lat, lon, alt = ned_to_geodetic(pn + sd * z[_GPS_POS], pe + sd * z[_GPS_POS + 1], pd + sd * z[_GPS_POS + 2],
                                         p.home_lat_deg, p.home_lon_deg, p.home_alt_m)
         vn, ve, vd = velocity
-        return lat, lon, alt, np.array((vn + vel_sd * z[_GPS_VEL], ve + vel_sd * z[_GPS_VEL + 1],
-                                        vd + vel_sd * z[_GPS_VEL + 2]))
+        return lat, lon, alt, (vn + vel_sd * z[_GPS_VEL], ve + vel_sd * z[_GPS_VEL + 1], vd + vel_sd * z[_GPS_VEL + 2])
 
 
 __all__ = ["Measurements", "Sensors", "EARTH_RADIUS_M", "isa_pressure_hpa", "pressure_altitude_m",

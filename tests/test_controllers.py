@@ -76,7 +76,7 @@ def fly(name, duration_s=20.0, seed=0, noise=True):
         for _ in range(4):
             s = _rk4(s, thrust, tau, DT / 4)
         mean_acc = (np.array(s[3:6]) - np.array(v0)) / DT
-        log.append((cmd, np.array(s), mean_acc - cmd.diagnostics.nominal_input[:3]))
+        log.append((cmd, np.array(s), mean_acc - np.array(cmd.diagnostics.nominal_input[:3])))
     return log
 
 
@@ -97,7 +97,7 @@ def test_converges_to_the_set_point(flights, name, tol_m):
     assert np.max(np.abs(final[:, 3:6])) < 0.1  # at rest
     for cmd, _, _ in log:
         assert 0.0 <= cmd.thrust_n <= 30.0
-        assert np.all((cmd.motor_speeds_rad_s >= 0) & (cmd.motor_speeds_rad_s <= CFG.vehicle.omega_max_rad_s))
+        assert all(0.0 <= w <= CFG.vehicle.omega_max_rad_s for w in cmd.motor_speeds_rad_s)
 
 
 @pytest.mark.parametrize("name", ["fxteso-asmc", "neso-asmc"])
@@ -130,7 +130,7 @@ def test_same_inputs_same_commands_and_reset():
     ctrl.reset()
     again = ctrl.update(0.0, meas, _set_point_reference())
     np.testing.assert_array_equal(first.motor_speeds_rad_s, again.motor_speeds_rad_s)
-    assert isinstance(again, Command) and again.diagnostics.z1.shape == (6,) and again.torque_nm.shape == (3,)
+    assert isinstance(again, Command) and len(again.diagnostics.z1) == 6 and len(again.torque_nm) == 3
 
 
 def test_controllers_by_name():

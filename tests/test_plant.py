@@ -37,12 +37,12 @@ def test_starts_resting_on_the_ground_and_reads_minus_g():
     plant = Plant(PlantConfig())
     truth = plant.truth
     assert truth.on_ground and truth.t_s == 0.0
-    assert truth.position_ned_m.tolist() == [0.0, 0.0, 0.0]
+    assert list(truth.position_ned_m) == [0.0, 0.0, 0.0]
     w = hover_speed(plant.config.airframe, 0.5)
     for _ in range(100):
         truth = plant.step((w,) * 4)
-    assert truth.on_ground and truth.position_ned_m.tolist() == [0.0, 0.0, 0.0]
-    assert truth.mean_acceleration_ned_mps2.tolist() == [0.0, 0.0, 0.0]
+    assert truth.on_ground and list(truth.position_ned_m) == [0.0, 0.0, 0.0]
+    assert list(truth.mean_acceleration_ned_mps2) == [0.0, 0.0, 0.0]
     accel = np.mean([plant.measure().accel_mps2 for _ in range(400)], axis=0)
     assert accel == pytest.approx((0.0, 0.0, -9.81), abs=0.01)
 
@@ -65,10 +65,10 @@ def test_one_step_is_one_control_tick_of_rk4_substeps_with_wind_per_tick():
             state = airframe.step(state, cmd, w, 1.0 / 800.0)
             steps += 1
         assert truth.t_s == steps / 800.0
-        assert truth.position_ned_m.tolist() == list(state.position_ned_m)
-        assert truth.quaternion.tolist() == list(state.quaternion)
-        assert truth.wind_ned_mps.tolist() == list(w)
-        assert truth.drag_force_ned_n.tolist() == list(airframe.drag_force_ned(state.velocity_ned_mps, w))
+        assert list(truth.position_ned_m) == list(state.position_ned_m)
+        assert list(truth.quaternion) == list(state.quaternion)
+        assert list(truth.wind_ned_mps) == list(w)
+        assert list(truth.drag_force_ned_n) == list(airframe.drag_force_ned(state.velocity_ned_mps, w))
         expected = (np.array(state.velocity_ned_mps) - np.array(v0)) / 0.01
         assert truth.mean_acceleration_ned_mps2 == pytest.approx(expected, rel=1e-12, abs=1e-12)
     assert not truth.on_ground
@@ -144,10 +144,10 @@ def test_flies_in_severe_wind_and_sees_the_drag():
 def test_non_finite_and_out_of_range_commands_do_not_break_the_plant():
     plant = Plant(config(initial_position_ned_m=(0.0, 0.0, -50.0)))
     truth = plant.step((math.nan, math.inf, -math.inf, 1e12))
-    assert truth.motor_speeds_rad_s.tolist() == [0.0, 0.0, 0.0, plant.config.airframe.omega_max_rad_s]
+    assert list(truth.motor_speeds_rad_s) == [0.0, 0.0, 0.0, plant.config.airframe.omega_max_rad_s]
     assert np.all(np.isfinite(truth_vector(truth)))
     truth = plant.step(np.array([math.nan] * 4))
-    assert truth.motor_speeds_rad_s.tolist() == [0.0] * 4
+    assert list(truth.motor_speeds_rad_s) == [0.0] * 4
 
 
 @pytest.mark.parametrize("section, field, value", [

@@ -117,8 +117,8 @@ def test_gps_fixes_at_its_rate_around_home():
     new = [m for m in ms if m.gps_new_fix]
     assert len(new) == 200 and ms[0].gps_new_fix
     assert [k for k, m in enumerate(ms) if m.gps_new_fix][:3] == [0, 10, 20]
-    assert ms[5].gps_lat_deg == ms[0].gps_lat_deg and ms[5].gps_velocity_ned_mps.tolist() == \
-        ms[0].gps_velocity_ned_mps.tolist()
+    assert ms[5].gps_lat_deg == ms[0].gps_lat_deg and list(ms[5].gps_velocity_ned_mps) == \
+        list(ms[0].gps_velocity_ned_mps)
     ned = np.array([geodetic_to_ned(m.gps_lat_deg, m.gps_lon_deg, m.gps_alt_m, p.home_lat_deg, p.home_lon_deg,
                                     p.home_alt_m) for m in new])
     check_stats_loose = 5 * p.gps_noise_std_m / math.sqrt(len(new))

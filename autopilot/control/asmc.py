@@ -19,9 +19,13 @@ import math
 import numpy as np
 
 from autopilot.config import VehicleModel
-from autopilot.control.fxteso import sig, sign
+from autopilot.control.fxteso import sign
 
 TWO_PI = 2.0 * math.pi
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
 
 
 def wrap_pi(angle_rad: float) -> float:
@@ -47,13 +51,14 @@ class AdaptiveGain:
 
     def step(self, sigma: float, dt: float) -> float:
         """Advance K1 by one period of ``dt`` s for the sliding variable ``sigma``; return the new K1."""
-        k = self.value
-        if k > self.k_min:
-            k += dt * self.rate * sign(abs(sigma) - self.mu)
+        k, k_min = self.value, self.k_min
+        if k > k_min:
+            excess = abs(sigma) - self.mu
+            k += dt * self.rate * (1.0 if excess > 0.0 else (-1.0 if excess < 0.0 else 0.0))  # sign(|σ| − μ)
         else:
-            k += dt * self.k_min
-        self.value = k if k > self.k_min else self.k_min
-        return self.value
+            k += dt * k_min
+        k = self.value = k if k > k_min else k_min
+        return k
 
 
 class ASMCLaw:
@@ -72,7 +77,8 @@ class ASMCLaw:
 
     def nu(self, sigma: float, dt: float) -> float:
         """ν for this period (uses the current K1, then advances K1 over ``dt``)."""
-        out = -self.k1.value * sig(sigma, 0.5) - self.k2 * sigma
+        root = math.sqrt(sigma) if sigma >= 0.0 else -math.sqrt(-sigma)  # sig^½(σ)
+        out = -self.k1.value * root - self.k2 * sigma
         self.k1.step(sigma, dt)
         return out
 
@@ -95,7 +101,8 @@ class SuperTwistingLaw:
 
     def nu(self, sigma: float, dt: float) -> float:
         z1 = self.zeta1.value
-        out = -z1 * sig(sigma, 0.5) + self.integral
+        root = math.sqrt(sigma) if sigma >= 0.0 else -math.sqrt(-sigma)  # sig^½(σ)
+        out = -z1 * root + self.integral
         self.integral -= dt * 0.5 * self.zeta3 * z1 * sign(sigma)
         self.zeta1.step(sigma, dt)
         return out
@@ -210,21 +217,24 @@ class PositionLaw:
 
         Return (T N, φ_d rad, θ_d rad).
         """
-        acc = [ch.acceleration(z1 - r, z2 - rd, rdd, z3, dt)
-               for ch, (z1, z2, z3), (r, rd, rdd) in zip(self.channels, est, ref)]
-        ax, ay, az = acc
+        (x1, x2, x3), (y1, y2, y3), (z1, z2, z3) = est
+        (rx, rvx, rax), (ry, rvy, ray), (rz, rvz, raz) = ref
+        cx, cy, cz = self.channels
+        ax = cx.acceleration(x1 - rx, x2 - rvx, rax, x3, dt)
+        ay = cy.acceleration(y1 - ry, y2 - rvy, ray, y3, dt)
+        az = cz.acceleration(z1 - rz, z2 - rvz, raz, z3, dt)
         roll, pitch, yaw = attitude
-        tilt_cos = max(math.cos(roll) * math.cos(pitch), self.MIN_TILT_COS)
-        thrust = self.mass * (self.g - az) / tilt_cos
-        thrust = min(max(thrust, self.t_min), self.t_max)
+        tilt_cos = math.cos(roll) * math.cos(pitch)
+        if tilt_cos < self.MIN_TILT_COS:
+            tilt_cos = self.MIN_TILT_COS
+        thrust = _clamp(self.mass * (self.g - az) / tilt_cos, self.t_min, self.t_max)
         if thrust > self.t_hold:
             k = self.mass / thrust
-            cy, sy = math.cos(yaw), math.sin(yaw)
+            c_yaw, s_yaw = math.cos(yaw), math.sin(yaw)
             lim = self.max_tilt
-            roll_d = math.asin(min(max(k * (cy * ay - sy * ax), -1.0), 1.0))
-            roll_d = min(max(roll_d, -lim), lim)
-            pitch_d = math.asin(min(max(-k * (cy * ax + sy * ay) / math.cos(roll_d), -1.0), 1.0))
-            self.roll_d, self.pitch_d = roll_d, min(max(pitch_d, -lim), lim)
+            roll_d = _clamp(math.asin(_clamp(k * (c_yaw * ay - s_yaw * ax), -1.0, 1.0)), -lim, lim)
+            pitch_d = math.asin(_clamp(-k * (c_yaw * ax + s_yaw * ay) / math.cos(roll_d), -1.0, 1.0))
+            self.roll_d, self.pitch_d = roll_d, _clamp(pitch_d, -lim, lim)
         return thrust, self.roll_d, self.pitch_d
 
     @property
@@ -254,13 +264,15 @@ class AttitudeLaw:
     def update(self, est, roll_d: float, pitch_d: float, yaw_ref: tuple[float, float, float],
                dt: float) -> tuple[float, float, float]:
         """``est``: ((ẑ1, ẑ2, ẑ3) for φ, θ, ψ); returns (τφ, τθ, τψ) N m."""
-        ref = (self.filters[0].update(roll_d, dt), self.filters[1].update(pitch_d, dt), yaw_ref)
-        self.reference = ref
-        out = []
-        for i, (ch, (z1, z2, z3), (r, rd, rdd)) in enumerate(zip(self.channels, est, ref)):
-            e = z1 - r if i < 2 else wrap_pi(z1 - r)
-            out.append(self.inertia[i] * ch.acceleration(e, z2 - rd, rdd, z3, dt))
-        return out[0], out[1], out[2]
+        roll_ref, pitch_ref = self.filters[0].update(roll_d, dt), self.filters[1].update(pitch_d, dt)
+        self.reference = (roll_ref, pitch_ref, yaw_ref)
+        (phi1, phi2, phi3), (theta1, theta2, theta3), (psi1, psi2, psi3) = est  # (ẑ1, ẑ2, ẑ3) per axis
+        (phi_r, phi_rd, phi_rdd), (theta_r, theta_rd, theta_rdd), (psi_r, psi_rd, psi_rdd) = self.reference
+        c_roll, c_pitch, c_yaw = self.channels
+        jx, jy, jz = self.inertia
+        return (jx * c_roll.acceleration(phi1 - phi_r, phi2 - phi_rd, phi_rdd, phi3, dt),
+                jy * c_pitch.acceleration(theta1 - theta_r, theta2 - theta_rd, theta_rdd, theta3, dt),
+                jz * c_yaw.acceleration(wrap_pi(psi1 - psi_r), psi2 - psi_rd, psi_rdd, psi3, dt))
 
     @property
     def sigmas(self) -> tuple[float, float, float]:

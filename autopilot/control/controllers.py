@@ -46,8 +46,7 @@ def _vec3(value, field: str) -> tuple[float, float, float]:
         x, y, z = float(x), float(y), float(z)
     except (TypeError, ValueError):
         raise ValueError(f"{field}: expected 3 numbers (got {value!r})") from None
-    total = x + y + z
-    if total - total != 0.0 and not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise ValueError(f"{field}: non-finite value {[x, y, z]!r}")
     return x, y, z
 
@@ -62,6 +61,37 @@ def _scalar(value, field: str) -> float:
     return v
 
 
+def _checked_inputs(t, meas: Measurement, ref: Reference) -> tuple:
+    """(t, position, euler, ref position, velocity, acceleration, (ψ_d, ψ̇_d, ψ̈_d)) as finite floats, or
+    ValueError naming the first bad field."""
+    return (_scalar(t, "t"), _vec3(meas.position_ned_m, "measurement.position_ned_m"),
+            _vec3(meas.euler_rad, "measurement.euler_rad"), _vec3(ref.position_ned_m, "reference.position_ned_m"),
+            _vec3(ref.velocity_ned_mps, "reference.velocity_ned_mps"),
+            _vec3(ref.acceleration_ned_mps2, "reference.acceleration_ned_mps2"),
+            (_scalar(ref.yaw_rad, "reference.yaw_rad"), _scalar(ref.yaw_rate_rad_s, "reference.yaw_rate_rad_s"),
+             _scalar(ref.yaw_acc_rad_s2, "reference.yaw_acc_rad_s2")))
+
+
+def _listed(value):
+    return value.tolist() if type(value) is np.ndarray else value
+
+
+def _inputs(t, meas: Measurement, ref: Reference) -> tuple:
+    """:func:`_checked_inputs`, fast when all is well (every tick): one finiteness test of the sum of all
+    19 numbers (NaN or ±inf anywhere makes ``total − total`` NaN); anything odd goes the checked way."""
+    try:
+        pos, eul = tuple(_listed(meas.position_ned_m)), tuple(_listed(meas.euler_rad))
+        rpos, rvel = tuple(_listed(ref.position_ned_m)), tuple(_listed(ref.velocity_ned_mps))
+        racc = tuple(_listed(ref.acceleration_ned_mps2))
+        yaw_ref = (ref.yaw_rad, ref.yaw_rate_rad_s, ref.yaw_acc_rad_s2)
+        total = sum((t, *pos, *eul, *rpos, *rvel, *racc, *yaw_ref))
+        if total - total == 0.0 and len(pos) == len(eul) == len(rpos) == len(rvel) == len(racc) == 3:
+            return t, pos, eul, rpos, rvel, racc, yaw_ref
+    except (AttributeError, TypeError):
+        pass
+    return _checked_inputs(t, meas, ref)
+
+
 class CascadeController:
     """Observers → position law → command filters → attitude law → allocation (see module docstring)."""
 
@@ -73,6 +103,7 @@ class CascadeController:
         self.position = position
         self.attitude = attitude
         self.allocator = allocator
+        self._laws = position.channels + attitude.channels
         v = config.vehicle
         self._mass, self._g = float(v.mass_kg), float(v.gravity_mps2)
         self._inertia = tuple(float(j) for j in v.inertia_kgm2)
@@ -88,14 +119,7 @@ class CascadeController:
         self._bu = (0.0,) * 6
 
     def update(self, t: float, meas: Measurement, ref: Reference) -> Command:
-        t = _scalar(t, "t")
-        pos = _vec3(meas.position_ned_m, "measurement.position_ned_m")
-        roll, pitch, yaw = _vec3(meas.euler_rad, "measurement.euler_rad")
-        rpos = _vec3(ref.position_ned_m, "reference.position_ned_m")
-        rvel = _vec3(ref.velocity_ned_mps, "reference.velocity_ned_mps")
-        racc = _vec3(ref.acceleration_ned_mps2, "reference.acceleration_ned_mps2")
-        yaw_ref = (_scalar(ref.yaw_rad, "reference.yaw_rad"), _scalar(ref.yaw_rate_rad_s, "reference.yaw_rate_rad_s"),
-                   _scalar(ref.yaw_acc_rad_s2, "reference.yaw_acc_rad_s2"))
+        t, pos, (roll, pitch, yaw), rpos, rvel, racc, yaw_ref = _inputs(t, meas, ref)
         obs = self.observers
         if self._t_prev is None:
             dt = self.dt
@@ -134,15 +158,13 @@ class CascadeController:
               tr_a / jx, tp_a / jy, ty_a / jz)
         self._bu = bu
 
-        # one array for all per-channel diagnostics (rows are views): building small arrays costs ~1 µs each
         z1, z2, z3 = zip(*est)
-        laws = self.position.channels + self.attitude.channels
-        rows = np.array([*z1[:5], wrap_pi(z1[5]), *z2, *z3, *bu, *[ch.sigma for ch in laws],
-                         *[ch.law.gain for ch in laws]]).reshape(6, 6)
-        diag = ControllerDiagnostics(z1=rows[0], z2=rows[1], z3=rows[2], nominal_input=rows[3], sigma=rows[4],
-                                     gain_k1=rows[5], desired_roll_rad=roll_d, desired_pitch_rad=pitch_d)
-        out = np.array([*omega, *tau])
-        return Command(motor_speeds_rad_s=out[:4], thrust_n=thrust, torque_nm=out[4:], diagnostics=diag)
+        laws = self._laws
+        diag = ControllerDiagnostics(z1=(*z1[:5], wrap_pi(z1[5])), z2=z2, z3=z3, nominal_input=bu,
+                                     sigma=tuple([ch.sigma for ch in laws]),
+                                     gain_k1=tuple([ch.law.gain for ch in laws]),
+                                     desired_roll_rad=roll_d, desired_pitch_rad=pitch_d)
+        return Command(motor_speeds_rad_s=omega, thrust_n=thrust, torque_nm=tau, diagnostics=diag)
 
 
 def make_controller(name: str, config: AutopilotConfig) -> CascadeController:

@@ -94,6 +94,26 @@ class ExtendedStateObserver(ABC):
         h = self.dt if dt is None else dt
         y_prev = y if self._y_prev is None else self._y_prev
         self._y_prev = y
+        z1 = self.z1
+        if self.max_substeps > 1:
+            e = y_prev - z1
+            if SUBSTEP_RHO < h * self.bandwidth(e if -ERROR_LIMIT <= e <= ERROR_LIMIT else ERROR_LIMIT):
+                return self._substeps(y_prev, y, bu, h)
+        # one sub-step covers the period (the usual case near convergence): predict, correct with y
+        z2, z3 = self.z2, self.z3
+        w = z3 + bu
+        z1 += h * (z2 + 0.5 * h * w)
+        z2 += h * w
+        e = y - z1
+        g1, g2, g3 = self.injection(e if -ERROR_LIMIT <= e <= ERROR_LIMIT else math.copysign(ERROR_LIMIT, e))
+        self.z1 = z1 = z1 + h * g1
+        self.z2 = z2 = z2 + h * g2
+        self.z3 = z3 = z3 + h * g3
+        self.last_substeps = 1
+        return z1, z2, z3
+
+    def _substeps(self, y_prev: float, y: float, bu: float, h: float) -> tuple[float, float, float]:
+        """:meth:`update` in adaptive sub-steps, the measurement interpolated linearly from y_prev to y."""
         dy = y - y_prev
         z1, z2, z3 = self.z1, self.z2, self.z3
         done = 0.0

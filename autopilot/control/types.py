@@ -33,25 +33,32 @@ class Reference:
     yaw_acc_rad_s2: float = 0.0
 
 
-@dataclass
-class ControllerDiagnostics:
-    """Controller internals per channel, in CHANNELS order (logged, telemetered)."""
+Six = tuple[float, float, float, float, float, float]
+_ZEROS6: Six = (0.0,) * 6
 
-    z1: np.ndarray = field(default_factory=lambda: np.zeros(6))  # observer estimate of the output
-    z2: np.ndarray = field(default_factory=lambda: np.zeros(6))  # observer estimate of its rate
-    z3: np.ndarray = field(default_factory=lambda: np.zeros(6))  # total-disturbance estimate (m/s², rad/s²)
-    nominal_input: np.ndarray = field(default_factory=lambda: np.zeros(6))  # b̂·u (+ known terms) fed to the observer
-    sigma: np.ndarray = field(default_factory=lambda: np.zeros(6))  # sliding variables (43), (50)
-    gain_k1: np.ndarray = field(default_factory=lambda: np.zeros(6))  # adaptive gains K1 (47) / ζ1 (84)
+
+@dataclass(slots=True)
+class ControllerDiagnostics:
+    """Controller internals per channel, in CHANNELS order (logged, telemetered).
+
+    Per-tick outputs are float tuples (one per tick: no per-tick arrays); ``np.asarray`` them as needed.
+    """
+
+    z1: Six = _ZEROS6  # observer estimate of the output
+    z2: Six = _ZEROS6  # observer estimate of its rate
+    z3: Six = _ZEROS6  # total-disturbance estimate (m/s², rad/s²)
+    nominal_input: Six = _ZEROS6  # b̂·u (+ known terms) fed to the observer
+    sigma: Six = _ZEROS6  # sliding variables (43), (50)
+    gain_k1: Six = _ZEROS6  # adaptive gains K1 (47) / ζ1 (84)
     desired_roll_rad: float = 0.0
     desired_pitch_rad: float = 0.0
 
 
-@dataclass
+@dataclass(slots=True)
 class Command:
     """Controller output: motor speeds plus the wrench they were allocated from."""
 
-    motor_speeds_rad_s: np.ndarray  # (4,), eq 13 numbering
+    motor_speeds_rad_s: tuple[float, float, float, float]  # eq 13 numbering
     thrust_n: float  # magnitude along -z_body, >= 0
-    torque_nm: np.ndarray  # (3,) roll, pitch, yaw, FRD
+    torque_nm: tuple[float, float, float]  # roll, pitch, yaw, FRD
     diagnostics: ControllerDiagnostics = field(default_factory=ControllerDiagnostics)

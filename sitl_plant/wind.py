@@ -29,7 +29,7 @@ from sitl_plant.config import WindParams
 
 FT_M = 0.3048
 MAX_ALTITUDE_M = 1000.0 * FT_M  # top of the handbook's low-altitude model; scales are held above it
-_LOG_GRID = 1024.0  # Δτ is quantised to steps of 1/1024 in ln Δτ (≤ 0.05 % error in L/V)
+_LOG_GRID = 256.0  # Δτ is quantised to steps of 1/256 in ln Δτ (≤ 0.2 % error in L/V)
 _CACHE_MAX = 50_000
 _NOISE_BLOCK = 2048  # rows of white noise drawn at a time
 

@@ -4,7 +4,7 @@
               [--controller NAME] [--log-dir DIR] [--seed N]
               [--gcs-port N] [--gcs-output HOST:PORT ...] [--params FILE] [--no-gcs]
               [--zenoh-connect ENDPOINT] [--zenoh-listen ENDPOINT] [--zenoh-config FILE] [--zenoh-vehicle ID]
-              [--no-zenoh]
+              [--no-zenoh] [--rt-priority N]
 
 Ground stations (docs/gcs-telemetry.md): the GCS link listens on UDP 18570 and sends to 127.0.0.1:14550
 (QGroundControl) and 127.0.0.1:14540 (MAVSDK) by default; with scenario ``none`` they arm and fly it.
@@ -16,12 +16,19 @@ the field).
 
 from __future__ import annotations
 
-import argparse
+import gc
+
+if __name__ == "__main__":  # the process (not a test importing this module): start-up only makes long-lived
+    gc.disable()  # objects, so no collection during the imports (~20 ms); the tick loop freezes them and
+    # collects in its idle time (sitl_common.tickloop)
+
+import argparse  # noqa: E402
 import signal
 import sys
 
 from autopilot.config import CONTROLLER_NAMES, ConfigError, load_config
 from sitl_common.mavlink_wire import parse_host_port
+from sitl_common.tickloop import rt_priority_arg, set_fifo_priority
 from autopilot.telemetry.zenoh_bridge import add_cli_arguments as add_zenoh_arguments
 from autopilot.telemetry.zenoh_bridge import cli_overrides as zenoh_overrides
 
@@ -42,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--params", metavar="FILE", help="parameter file, saved on PARAM_SET and loaded at start "
                                                     "(default: none, values live only in this run)")
     g.add_argument("--no-gcs", action="store_true", help="no GCS link")
+    p.add_argument("--rt-priority", type=rt_priority_arg, default=0, metavar="N",
+                   help="run the control loop at SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE, else a "
+                        "warning and normal priority; default 0: normal)")
     add_zenoh_arguments(p)
     return p
 
@@ -90,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"autopilot: error: cannot open the HIL or GCS socket: {exc}", file=sys.stderr)
         return 2
+    signal.set_wakeup_fd(app.wakeup_fd())  # SIGTERM/SIGINT end the loop's poll at once
     signal.signal(signal.SIGTERM, app.stop)
     signal.signal(signal.SIGINT, app.stop)
     if app.gcs is not None:
@@ -101,9 +112,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"autopilot: Zenoh telemetry: {app.telemetry.describe()}", flush=True)
     print(f"autopilot: ready: HIL {host}:{port} -> plant {app.plant[0]}:{app.plant[1]}, controller "
           f"{app.config.controller.name}, scenario {app.config.run.scenario}", flush=True)
+    set_fifo_priority(args.rt_priority, stderr_log)  # this thread only: telemetry threads keep their priority
     try:
         app.run()
     finally:
+        signal.set_wakeup_fd(-1)  # before close() closes the pipe
         summary = app.close()
     t = summary["timing"]
     stderr_log(f"stopped after {summary['link']['ticks']} ticks; compute p50 {t['compute_ms']['p50']:.3f} ms, "

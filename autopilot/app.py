@@ -21,9 +21,9 @@ Pieces (each small, each replaceable):
 
 from __future__ import annotations
 
-import gc
 import json
 import math
+import os
 import select
 import sys
 import time
@@ -36,10 +36,11 @@ import numpy as np
 from autopilot.config import AutopilotConfig
 from autopilot.control.types import Command, Measurement, Reference
 from autopilot.flightlog import FlightLog
-from autopilot.mavlink.hil import Actuation, HilLink, HilSample
-from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, resolve_ipv4
+from autopilot.mavlink.hil import HIL_SENSOR, Actuation, HilLink, HilSample
+from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, Layout, MavlinkSocket, Peer, TlogWriter,
+                                      resolve_ipv4)
 from autopilot.timing import TickTimer
-from autopilot.vehicle.commander import Output
+from sitl_common.tickloop import IdleCollector
 
 SYSTEM_ID = 1
 COMPONENT_ID = 1
@@ -213,6 +214,9 @@ class VehicleCore:
 
     def __init__(self, config: AutopilotConfig, make_vehicle: Callable[[], Any],
                  log: Callable[[str], None] = stderr_log) -> None:
+        from autopilot.vehicle.commander import Output  # here: scripted flights never load the commander
+
+        self._closed_loop = Output.CLOSED_LOOP
         self.config = config
         self._make_vehicle = make_vehicle
         self._log = log
@@ -263,7 +267,7 @@ class VehicleCore:
         self._note_disarm(step.armed)
         sp = step.setpoint
         cmd = step.command
-        if cmd is not None and (sp is None or sp.output is not Output.CLOSED_LOOP):  # log what was sent
+        if cmd is not None and (sp is None or sp.output is not self._closed_loop):  # log what was sent
             cmd = Command(np.asarray(step.motor_speeds_rad_s, float), v.thrust_n, np.zeros(3), cmd.diagnostics)
         self._pending = TickRecord(sample.time_usec, step.armed, sample.measurement is not None,
                                    sp.reference if sp is not None else None, sample.measurement, cmd)
@@ -349,6 +353,16 @@ class Router:
             return
         self._guard(service, service.handle, msg, peer, now_s)
 
+    def dispatch_frame(self, lay: Layout, frame: bytes, peer: Peer, now_s: float) -> None:
+        """A CRC-checked frame: to its service's ``handle_frame`` if it has one (no message object is
+        built), else as a message object to ``handle``."""
+        service = self._routes.get(lay.name)
+        handle_frame = getattr(service, "handle_frame", None)
+        if handle_frame is None:
+            self.dispatch(lay.message(frame), peer, now_s)
+        else:
+            self._guard(service, handle_frame, lay, frame, peer, now_s)
+
     def poll(self, now_s: float) -> None:
         for service in self.services:
             self._guard(service, service.poll, now_s)
@@ -370,6 +384,9 @@ class AutopilotApp:
     def __init__(self, config: AutopilotConfig, controller: Any = None, log: Callable[[str], None] = stderr_log):
         self._log = log
         self._running = False
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
         self.store = None
         if config.gcs.enabled:  # saved parameters apply on top of defaults < TOML < environment < flags
             from autopilot.mavlink.params import ParamStore
@@ -396,6 +413,7 @@ class AutopilotApp:
         self.hil_socket = MavlinkSocket((hil.bind_host, hil.bind_port), FrameEncoder(SYSTEM_ID, COMPONENT_ID),
                                         self.decoder, self.tlog)
         self.timer = TickTimer(1.0 / config.controller.rate_hz)
+        self.gc = IdleCollector()
         if gcs_flown:
             from autopilot.vehicle.vehicle import Vehicle
 
@@ -411,8 +429,8 @@ class AutopilotApp:
         if self.flight_log is not None:
             self.core.listeners.append(lambda r: self.flight_log.log_tick(r.t_us, r.armed, r.valid, r.reference,
                                                                           r.measurement, r.command))
-        self.link = HilLink(hil, self.plant, config.vehicle.omega_max_rad_s, self.core, self.hil_socket.send,
-                            log, timer=self.timer)
+        self.link = HilLink(hil, self.plant, config.vehicle.omega_max_rad_s, self.core, self._send_hil_frame,
+                            log, timer=self.timer, encoder=self.hil_socket.encoder)
         self.hil_router = Router(log)
         self.hil_router.add(self.link)
         #: (socket, router) pairs served by the loop, the HIL socket first; the GCS link adds its own pair.
@@ -455,11 +473,30 @@ class AutopilotApp:
     def hil_address(self) -> Peer:
         return self.hil_socket.address
 
+    def _drain_wakeups(self) -> None:
+        try:
+            os.read(self._wake_r, 512)
+        except OSError:
+            pass
+
+    def _send_hil_frame(self, frame: bytes, peer: Peer) -> None:
+        self.hil_socket.send_frames((frame,), peer)
+
     def _on_drop(self, kind: str, detail: str) -> None:
         self._log(f"warning: dropped {kind} input on the HIL socket: {detail} (counted; further ones silently)")
 
     def stop(self, *_: Any) -> None:
+        """End :meth:`run` (a signal handler, or any thread): the loop wakes at once through its wake-up pipe."""
         self._running = False
+        try:
+            os.write(self._wake_w, b"\0")
+        except OSError:  # pipe full (a wake-up is pending anyway) or closed
+            pass
+
+    def wakeup_fd(self) -> int:
+        """The write end of the loop's wake-up pipe, for ``signal.set_wakeup_fd``: a signal ends the
+        blocking ``poll`` at once instead of at its next timeout."""
+        return self._wake_w
 
     def run(self, max_wait_s: float = 0.25) -> None:
         """Serve every endpoint until :meth:`stop`: block until input or the next deadline, never spin."""
@@ -468,33 +505,45 @@ class AutopilotApp:
         for sock, router in self.endpoints:
             poller.register(sock.fileno(), select.POLLIN)
             by_fd[sock.fileno()] = (sock, router)
+        poller.register(self._wake_r, select.POLLIN)
         budget = self.config.hil.rx_budget
         hil_fd = self.hil_socket.fileno()
         monotonic = time.monotonic
-        gc.collect()
-        gc.freeze()  # start-up objects leave the collector's view: no long gen-2 pauses in the loop
+        collector = self.gc
+        collector.start()  # start-up objects frozen, automatic collection off: collected below, in idle time
         self._running = True
-        while self._running:
-            now = monotonic()
-            for _, router in self.endpoints:
-                router.poll(now)
-            deadline = self.link.next_deadline_s()
-            if self.gcs is not None:
-                deadline = min(deadline, self.gcs.next_deadline_s())
-            wait_s = min(max_wait_s, max(0.0, deadline - monotonic()))
-            try:
-                events = poller.poll(wait_s * 1e3)
-            except InterruptedError:
-                continue
-            if not events:
-                continue
-            now = monotonic()
-            if len(events) > 1:  # the HIL socket first: ground traffic never delays a reply to the plant
-                events.sort(key=lambda e: e[0] != hil_fd)
-            for fd, _ in events:
-                sock, router = by_fd[fd]
-                for msg, peer in sock.receive(budget):
-                    router.dispatch(msg, peer, now)
+        try:
+            while self._running:
+                now = monotonic()
+                for _, router in self.endpoints:
+                    router.poll(now)
+                deadline = self.link.next_deadline_s()
+                if self.gcs is not None:
+                    deadline = min(deadline, self.gcs.next_deadline_s())
+                wait_s = min(max_wait_s, max(0.0, deadline - monotonic()))
+                try:
+                    events = poller.poll(wait_s * 1e3)
+                except InterruptedError:
+                    continue
+                if events:
+                    now = monotonic()
+                    if len(events) > 1:  # the HIL socket first: ground traffic never delays a reply to the plant
+                        events.sort(key=lambda e: e[0] != hil_fd)
+                    for fd, _ in events:
+                        if fd == self._wake_r:  # a signal or stop(): drained, the loop condition decides
+                            self._drain_wakeups()
+                            continue
+                        sock, router = by_fd[fd]
+                        if fd == hil_fd:  # frames, not message objects; a burst ends with the tick's HIL_SENSOR
+                            for lay, frame, peer, _ in sock.receive_frames(budget, stop_on=HIL_SENSOR,
+                                                                           defer_tlog=True):
+                                router.dispatch_frame(lay, frame, peer, now)
+                        else:
+                            for msg, peer in sock.receive(budget):
+                                router.dispatch(msg, peer, now)
+                collector.idle()  # the reply (if any) is out: the plant steps while we collect
+        finally:
+            collector.stop()
 
     def summary(self) -> dict:
         out = self._hil_summary()
@@ -529,6 +578,7 @@ class AutopilotApp:
             "controller_errors": self.core.controller_errors,
             "motor_stops": self.core.motor_stops,
             "timing": self.timer.summary(),
+            "gc_collections": list(self.gc.collections),  # by generation, run in idle time
         }
 
     def close(self) -> dict:
@@ -536,6 +586,7 @@ class AutopilotApp:
         summary = self.summary()
         if self.flight_log is not None:
             self.flight_log.close()
+        self.hil_socket.write_tlog()  # the received frames still waiting for the tlog
         for tlog in (self.tlog, self.gcs_tlog):
             if tlog is not None:
                 tlog.close()
@@ -547,6 +598,11 @@ class AutopilotApp:
             self.gcs.close()  # flushes accepted parameters to the file
         if self.telemetry is not None:
             self.telemetry.close()  # the liveliness token goes with it
+        for fd in (self._wake_r, self._wake_w):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
         return summary
 
 

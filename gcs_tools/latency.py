@@ -1,6 +1,7 @@
 """`sitl latency` — fly the paper scenario in real time over UDP and report the loop's timing.
 
-    sitl latency [--duration S] --out DIR [--controller NAME] [--seed N] [--speed-factor X]
+    sitl latency [--duration S] --out DIR [--controller NAME] [--seed N] [--speed-factor X] [--zenoh]
+                 [--rt-priority N]
 
 Writes ``DIR/latency.json``::
 
@@ -23,6 +24,7 @@ import numpy as np
 
 from autopilot.timing import distribution, period_errors
 from gcs_tools.flightlogs import read_csv
+from sitl_common.tickloop import rt_priority_arg
 
 
 def latency_report(directory: str | Path, period_ms: float) -> dict:
@@ -89,15 +91,25 @@ def run(args: argparse.Namespace) -> int:
     rate_hz = load_plant_config().sim.control_rate_hz
     period_ms = 1e3 / (rate_hz * args.speed_factor)
     art = fly_two_process(out, args.controller, args.seed, realtime=True, duration_s=args.duration,
-                          speed_factor=args.speed_factor, zenoh=args.zenoh)
+                          speed_factor=args.speed_factor, zenoh=args.zenoh, rt_priority=args.rt_priority)
     report = latency_report(art.out_dir, period_ms)
     report["wall_time_s"] = art.wall_time_s
     report["zenoh"] = bool(args.zenoh)
+    report["rt_priority"] = _rt_priority_granted(art, args.rt_priority)
     (out / "latency.json").write_text(json.dumps(report, indent=2) + "\n")
     save_histograms(art.out_dir, period_ms, out / "latency.png")
     print(json.dumps(report, indent=2))
     print(format_report(report))
     return 0
+
+
+def _rt_priority_granted(art, asked: int) -> int:
+    """The SCHED_FIFO priority both processes actually ran at (0: normal, also if either was refused)."""
+    if asked <= 0:
+        return 0
+    logs = [art.plant_log, art.autopilot_log]
+    granted = all(f"running at real-time priority SCHED_FIFO {asked}" in p.read_text(errors="replace") for p in logs)
+    return asked if granted else 0
 
 
 def register(subparsers) -> None:
@@ -110,6 +122,9 @@ def register(subparsers) -> None:
     p.add_argument("--speed-factor", type=float, default=1.0, metavar="X", help="real-time speed factor (default 1)")
     p.add_argument("--zenoh", action="store_true",
                    help="fly with the autopilot's Zenoh telemetry on (compare the loop's figures with and without)")
+    p.add_argument("--rt-priority", type=rt_priority_arg, default=0, metavar="N",
+                   help="run both tick loops at SCHED_FIFO priority N (1-99): no preemption by other busy "
+                        "processes; needs root or CAP_SYS_NICE, else a warning and normal priority (default 0)")
     p.set_defaults(func=run)
 
 

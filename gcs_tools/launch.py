@@ -3,10 +3,13 @@
 :func:`fly_two_process` is the blocking one-call form; :class:`TwoProcessFlight` is the same as a context
 manager for callers that act during the flight (tests sending traffic at the running processes). Both
 processes log into ``out_dir``; their stdout/stderr go to ``plant.log`` and ``autopilot.log`` there.
-Readiness is read from the processes' own start lines (``sitl-plant: listening on HOST:PORT`` and
-``autopilot: ready: HIL HOST:PORT``), so ports can be 0 (any free port) and never race. Whatever goes
-wrong (a timeout, an early exit, an exception in the caller), both processes are killed by process group
-before the error propagates: nothing is ever orphaned.
+Both processes start at the same moment (start-up, ~0.2–0.4 s each, overlaps on two cores): the plant's
+port is chosen before either starts (:func:`reserve_udp_port` when it is 0; a plant that then cannot bind
+it is started again on another), and the autopilot's fast connect HEARTBEAT (every 20 ms until the
+plant answers, docs/hil-contract.md §Timing) starts the flight as soon as the plant listens. Readiness is
+read from the processes' own start lines (``sitl-plant: listening on HOST:PORT`` and ``autopilot: ready:
+HIL HOST:PORT``). Whatever goes wrong (a timeout, an early exit, an exception in the caller), both
+processes are killed by process group before the error propagates: nothing is ever orphaned.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import math
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -158,6 +162,14 @@ def wait_ready(proc: subprocess.Popen, log_path: Path, pattern: re.Pattern, what
     raise FlightError(f"{what} not ready after {timeout_s:g} s:\n{_tail(log_path)}")
 
 
+def reserve_udp_port(host: str = LOOPBACK) -> int:
+    """A UDP port on ``host`` that was free a moment ago (bound to port 0, read, released) for a process
+    about to bind it; the caller retries with another if that process finds it taken after all."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind((host, 0))
+        return sock.getsockname()[1]
+
+
 def kill_group(proc: subprocess.Popen | None) -> None:
     """SIGKILL the process group we created for ``proc`` (start_new_session) and reap it."""
     if proc is None or proc.poll() is not None:
@@ -186,14 +198,22 @@ def terminate(proc: subprocess.Popen | None, timeout_s: float = 10.0) -> int | N
 
 
 class TwoProcessFlight:
-    """``with TwoProcessFlight(...) as flight: ...; artifacts = flight.wait()`` — plant first, then autopilot."""
+    """``with TwoProcessFlight(...) as flight: ...; artifacts = flight.wait()`` — plant and autopilot at once.
+
+    ``gcs``: the autopilot's ground-station link (UDP 18570 → 14550/14540); by default on for scenario
+    ``none`` (flown from ground stations) or when ``autopilot_overrides`` has a ``gcs`` table, off for
+    scripted flights (like ``zenoh``: no telemetry nobody asked for, ~50 ms less start-up).
+    """
+
+    PORT_ATTEMPTS = 3  # a reserved plant port taken by someone else in between: start again on another
 
     def __init__(self, out_dir: str | Path, controller: str = "fxteso-asmc", seed: int = 0, *,
                  lockstep: bool = True, duration_s: float = 60.0, realtime: bool = False,
                  speed_factor: float = 1.0, plant_overrides: Mapping[str, Any] | None = None,
                  autopilot_overrides: Mapping[str, Any] | None = None, ports: tuple[int, int] | None = None,
                  scenario: str = "paper", ready_timeout_s: float = 20.0, python: str = sys.executable,
-                 zenoh: bool = False) -> None:
+                 zenoh: bool = False, gcs: bool | None = None, env: Mapping[str, str] | None = None,
+                 rt_priority: int = 0) -> None:
         self.out_dir = Path(out_dir)
         self.controller = controller
         self.seed = int(seed)
@@ -207,41 +227,66 @@ class TwoProcessFlight:
         self.ready_timeout_s = ready_timeout_s
         self.python = python
         self.zenoh = bool(zenoh)  # scripted flights publish no Zenoh telemetry unless asked
+        self.gcs = (scenario == "none" or "gcs" in self.autopilot_overrides) if gcs is None else bool(gcs)
+        self.env = env  # the processes' environment (default: this one)
+        self.rt_priority = int(rt_priority)  # > 0: both tick loops at SCHED_FIFO this priority (if permitted)
         self.plant: subprocess.Popen | None = None
         self.autopilot: subprocess.Popen | None = None
         self.artifacts = FlightArtifacts(self.out_dir)
         self._t0 = math.nan
 
     # --- start -----------------------------------------------------------------------------------------------
+    def _plant_args(self, port: int) -> list[str]:
+        args = ["-m", "sitl_plant", "--host", LOOPBACK, "--port", str(port), "--seed", str(self.seed),
+                "--duration", repr(self.duration_s), "--log-dir", str(self.out_dir)]
+        if self.realtime:
+            args += ["--realtime", "--speed-factor", repr(self.speed_factor)]
+        else:
+            args += ["--lockstep"]
+        if "plant" in self.artifacts.config_files:
+            args += ["--config", str(self.artifacts.config_files["plant"])]
+        if self.rt_priority:
+            args += ["--rt-priority", str(self.rt_priority)]
+        return args
+
+    def _autopilot_args(self, plant_port: int) -> list[str]:
+        args = ["-m", "autopilot", "--plant", f"{LOOPBACK}:{plant_port}", "--bind", f"{LOOPBACK}:{self.ports[1]}",
+                "--scenario", self.scenario, "--controller", self.controller, "--seed", str(self.seed),
+                "--log-dir", str(self.out_dir)]
+        if not self.zenoh:
+            args.append("--no-zenoh")
+        if not self.gcs:
+            args.append("--no-gcs")
+        if "autopilot" in self.artifacts.config_files:
+            args += ["--config", str(self.artifacts.config_files["autopilot"])]
+        if self.rt_priority:
+            args += ["--rt-priority", str(self.rt_priority)]
+        return args
+
     def start(self) -> "TwoProcessFlight":
+        """Start both processes at once; return when both have printed their ready lines."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         art = self.artifacts
+        for name, tree in (("plant", self.plant_overrides), ("autopilot", self.autopilot_overrides)):
+            if tree:
+                art.config_files[name] = self.out_dir / f"{name}_overrides.toml"
+                art.config_files[name].write_text(toml_dumps(tree))
         try:
-            plant_args = ["-m", "sitl_plant", "--host", LOOPBACK, "--port", str(self.ports[0]),
-                          "--seed", str(self.seed), "--duration", repr(self.duration_s), "--log-dir", str(self.out_dir)]
-            if self.realtime:
-                plant_args += ["--realtime", "--speed-factor", repr(self.speed_factor)]
-            else:
-                plant_args += ["--lockstep"]
-            if self.plant_overrides:
-                art.config_files["plant"] = self.out_dir / "plant_overrides.toml"
-                art.config_files["plant"].write_text(toml_dumps(self.plant_overrides))
-                plant_args += ["--config", str(art.config_files["plant"])]
-            self._t0 = time.perf_counter()
-            self.plant = spawn_logged(plant_args, art.plant_log, self.out_dir, self.python)
-            art.plant_port = int(wait_ready(self.plant, art.plant_log, PLANT_READY, "sitl-plant",
-                                            self.ready_timeout_s).group(2))
-
-            ap_args = ["-m", "autopilot", "--plant", f"{LOOPBACK}:{art.plant_port}",
-                       "--bind", f"{LOOPBACK}:{self.ports[1]}", "--scenario", self.scenario,
-                       "--controller", self.controller, "--seed", str(self.seed), "--log-dir", str(self.out_dir)]
-            if not self.zenoh:
-                ap_args.append("--no-zenoh")
-            if self.autopilot_overrides:
-                art.config_files["autopilot"] = self.out_dir / "autopilot_overrides.toml"
-                art.config_files["autopilot"].write_text(toml_dumps(self.autopilot_overrides))
-                ap_args += ["--config", str(art.config_files["autopilot"])]
-            self.autopilot = spawn_logged(ap_args, art.autopilot_log, self.out_dir, self.python)
+            for attempt in range(1, self.PORT_ATTEMPTS + 1):
+                port = self.ports[0] or reserve_udp_port()
+                self._t0 = time.perf_counter()
+                self.plant = spawn_logged(self._plant_args(port), art.plant_log, self.out_dir, self.python, self.env)
+                self.autopilot = spawn_logged(self._autopilot_args(port), art.autopilot_log, self.out_dir,
+                                              self.python, self.env)
+                try:
+                    art.plant_port = int(wait_ready(self.plant, art.plant_log, PLANT_READY, "sitl-plant",
+                                                    self.ready_timeout_s).group(2))
+                    break
+                except FlightError as exc:
+                    # the reserved port was taken in between (the plant cannot listen on it): another port
+                    if self.ports[0] or "cannot listen" not in str(exc) or attempt == self.PORT_ATTEMPTS:
+                        raise
+                    self.kill()
             art.autopilot_port = int(wait_ready(self.autopilot, art.autopilot_log, AUTOPILOT_READY, "autopilot",
                                                 self.ready_timeout_s).group(2))
         except BaseException:
@@ -295,18 +340,23 @@ def fly_two_process(out_dir: str | Path, controller: str = "fxteso-asmc", seed: 
                     plant_overrides: Mapping[str, Any] | None = None,
                     autopilot_overrides: Mapping[str, Any] | None = None,
                     ports: tuple[int, int] | None = None, *, speed_factor: float = 1.0,
-                    timeout_s: float | None = None, zenoh: bool = False) -> FlightArtifacts:
+                    timeout_s: float | None = None, zenoh: bool = False, gcs: bool = False,
+                    env: Mapping[str, str] | None = None, rt_priority: int = 0) -> FlightArtifacts:
     """Fly ``controller`` on the paper scenario with plant and autopilot as two processes; return the logs.
 
     ``lockstep`` (default) or ``realtime`` (plant ``--realtime``); ``ports`` = (plant, autopilot) UDP ports
     on 127.0.0.1 (0 = any free port); overrides are config trees written to TOML and passed with
-    ``--config``; ``zenoh`` keeps the autopilot's Zenoh telemetry on. Raises :class:`FlightError` (with log tails) if either process fails or it times out.
+    ``--config``; ``zenoh`` keeps the autopilot's Zenoh telemetry on, ``gcs`` its ground-station link;
+    ``env`` replaces the processes' environment; ``rt_priority`` > 0 runs both tick loops at SCHED_FIFO
+    (``--rt-priority``; a warning line and normal priority where not permitted). Raises :class:`FlightError` (with log tails) if either
+    process fails or it times out.
     """
     with TwoProcessFlight(out_dir, controller, seed, lockstep=lockstep and not realtime, duration_s=duration_s,
                           realtime=realtime, speed_factor=speed_factor, plant_overrides=plant_overrides,
-                          autopilot_overrides=autopilot_overrides, ports=ports, zenoh=zenoh) as flight:
+                          autopilot_overrides=autopilot_overrides, ports=ports, zenoh=zenoh, gcs=gcs,
+                          env=env, rt_priority=rt_priority) as flight:
         return flight.wait(timeout_s)
 
 
 __all__ = ["fly_two_process", "TwoProcessFlight", "FlightArtifacts", "FlightError", "toml_dumps", "spawn_logged",
-           "wait_ready", "kill_group", "terminate", "PLANT_READY", "AUTOPILOT_READY"]
+           "wait_ready", "kill_group", "terminate", "reserve_udp_port", "PLANT_READY", "AUTOPILOT_READY"]

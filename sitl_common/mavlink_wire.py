@@ -341,6 +341,7 @@ class MavlinkSocket:
         self.recv_errors = 0
         self.datagrams = 0
         self.last_handed_ns = 0
+        self._tlog_pending: list[tuple[int, bytes]] = []  # received frames not yet in the tlog
 
     @property
     def address(self) -> Peer:
@@ -386,13 +387,15 @@ class MavlinkSocket:
             for t_unix_us, frame in received:
                 tlog.write(frame, t_unix_us)
 
-    def receive_frames(self, budget: int, until_ns: float | None = None, stop_on: Layout | None = None
-                       ) -> list[tuple[Layout, bytes, Peer, int]]:
+    def receive_frames(self, budget: int, until_ns: float | None = None, stop_on: Layout | None = None,
+                       defer_tlog: bool = False) -> list[tuple[Layout, bytes, Peer, int]]:
         """``[(layout, frame, source, monotonic receive ns)]`` of up to ``budget`` waiting datagrams.
 
         Never blocks. The burst stops early once ``time.monotonic_ns()`` passes ``until_ns`` (a flood cannot
         make a deadline late), and after a datagram holding a frame of type ``stop_on`` (the caller wants
-        it at once; what is still queued waits for the next call)."""
+        it at once; what is still queued waits for the next call). The frames go to the tlog before this
+        returns or, with ``defer_tlog``, at the next send (or :meth:`write_tlog`, :meth:`close`: call one
+        before closing the tlog), off the path from the reply or sample just received to the next send."""
         out = []
         split = self.decoder.split
         monotonic_ns = time.monotonic_ns
@@ -406,8 +409,10 @@ class MavlinkSocket:
                 break
         if self.tlog is not None and out:
             t_unix_us = time.time_ns() // 1000
-            for _, frame, _, _ in out:
-                self.tlog.write(frame, t_unix_us)
+            pending = self._tlog_pending
+            pending.extend((t_unix_us, frame) for _, frame, _, _ in out)
+            if not defer_tlog or len(pending) >= 1024:  # deferred: bounded even if this side seldom sends
+                self.write_tlog()
         return out
 
     def send(self, msg: Any, peer: Peer) -> bytes | None:
@@ -419,7 +424,10 @@ class MavlinkSocket:
         """Send each frame as one datagram, back to back; → how many the socket took.
 
         :attr:`last_handed_ns` is ``time.monotonic_ns()`` just before the last frame went to the kernel (a
-        send that wakes a peer on this core may only return after the peer ran)."""
+        send that wakes a peer on this core may only return after the peer ran). A send refused with an ICMP
+        error that belongs to an *earlier* datagram (ECONNREFUSED: nobody listened there yet) is retried
+        once, so this datagram still goes out. The tlog is written after the batch: first the frames
+        received since the last write (:meth:`receive_frames` defers them), then the ones sent."""
         sendto = self.sock.sendto
         monotonic_ns = time.monotonic_ns
         sent = []
@@ -427,17 +435,36 @@ class MavlinkSocket:
             self.last_handed_ns = monotonic_ns()
             try:
                 sendto(frame, peer)
-            except OSError:  # e.g. ECONNREFUSED reported for an earlier datagram: counted, never raised
-                self.send_errors += 1
-                continue
+            except OSError as exc:  # counted, never raised
+                if exc.errno not in _TRANSIENT_ERRNOS or not self._retry(frame, peer):
+                    self.send_errors += 1
+                    continue
             sent.append(frame)
         if self.tlog is not None:
+            self.write_tlog()
             t_unix_us = time.time_ns() // 1000
             for frame in sent:
                 self.tlog.write(frame, t_unix_us)
         return len(sent)
 
+    def _retry(self, frame: bytes, peer: Peer) -> bool:
+        try:
+            self.sock.sendto(frame, peer)
+            return True
+        except OSError:
+            return False
+
+    def write_tlog(self) -> None:
+        """Write the received frames still waiting for the tlog (stamped when they were received)."""
+        pending = self._tlog_pending
+        if pending and self.tlog is not None:
+            write = self.tlog.write
+            for t_unix_us, frame in pending:
+                write(frame, t_unix_us)
+        pending.clear()
+
     def close(self) -> None:
+        self.write_tlog()
         self.sock.close()
 
 

@@ -2,7 +2,7 @@
 
     sitl-plant [--config FILE] [--host H] [--port N] [--realtime] [--speed-factor X] [--seed N]
                [--duration S] [--log-dir DIR] [--wind-intensity {none,light,moderate,severe}]
-               [--restart-on-peer-change] [--peer-timeout S]
+               [--restart-on-peer-change] [--peer-timeout S] [--rt-priority N]
 
 Listens on UDP 0.0.0.0:4560 (``--port 0``: any free port; the "listening on HOST:PORT" line names it),
 starts flying when an autopilot's HEARTBEAT arrives, stops after ``--duration`` seconds of simulated time
@@ -11,7 +11,13 @@ or on SIGINT/SIGTERM, flushing its logs. Exit status: 0 done, 1 cannot bind, 2 b
 
 from __future__ import annotations
 
-import argparse
+import gc
+
+if __name__ == "__main__":  # the process (not a test importing this module): start-up only makes long-lived
+    gc.disable()  # objects, so no collection during the imports (~20 ms); the tick loop freezes them and
+    # collects in its idle time (sitl_common.tickloop)
+
+import argparse  # noqa: E402
 import os
 import signal
 import sys
@@ -20,6 +26,7 @@ from typing import Any, Sequence
 
 from sitl_plant.config import ConfigError, load_config
 from sitl_common.mavlink_wire import TlogWriter
+from sitl_common.tickloop import rt_priority_arg, set_fifo_priority
 from sitl_plant.flightlog import PlantFlightLog, PlantTimingLog, write_json
 from sitl_plant.hil_link import InputCounters, PlantLink, PlantRunner, format_summary
 
@@ -42,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--restart-on-peer-change", action="store_true",
                     help="a HEARTBEAT from a new autopilot address restarts the flight from t = 0")
     ap.add_argument("--peer-timeout", type=float, metavar="S", help="report the peer lost after S s")
+    ap.add_argument("--rt-priority", type=rt_priority_arg, default=0, metavar="N",
+                    help="run the tick loop at SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE, "
+                         "else a warning and normal priority; default 0: normal)")
     return ap
 
 
@@ -131,16 +141,17 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     if not config.link.lockstep:
         _tighten_timer_slack()
+    set_fifo_priority(args.rt_priority, _emit)
     signal.set_wakeup_fd(wake_w)
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
         summary = runner.run()
     finally:
+        link.close()  # first: it writes the received frames still waiting for the tlog
         for log in (flightlog, timing_log, tlog):
             if log is not None:
                 log.close()
-        link.close()
     for line in format_summary(summary):
         _emit(line)
     if log_dir is not None:
@@ -149,4 +160,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    status = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)  # logs, summary and socket are closed: skip the interpreter's ~30 ms teardown

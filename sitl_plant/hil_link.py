@@ -20,7 +20,6 @@ references and formatted while the autopilot computes.
 
 from __future__ import annotations
 
-import gc
 import math
 import os
 import select
@@ -28,8 +27,10 @@ import time
 from collections import Counter
 from typing import Any, Callable, NamedTuple, Sequence
 
+from sitl_common.hil_contract import ATTITUDE, HEARTBEAT, HIL_ACTUATOR_CONTROLS, HIL_GPS, HIL_SENSOR, ODOMETRY
 from sitl_common.mavlink_wire import (DROP_REASONS, DatagramDecoder, FrameEncoder, Layout, MavlinkSocket,
-                                      TlogWriter, layout, mavlink)
+                                      TlogWriter, mavlink)
+from sitl_common.tickloop import IdleCollector
 from sitl_plant.airframe import euler_to_quaternion
 from sitl_plant.config import PlantConfig
 from sitl_plant.flightlog import PlantFlightLog, PlantTimingLog, timing_summary
@@ -51,13 +52,7 @@ LOCKSTEP_FLAG = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP  # HIL_ACTUATOR_CON
 COVARIANCE_UNKNOWN = (math.nan,) + (0.0,) * 20  # MAVLink: "if unknown, assign NaN to the first element"
 _NAN6 = (math.nan,) * 6
 
-# The messages of the contract, and where the fields the plant reads sit in their wire tuples.
-ATTITUDE = layout(mavlink.MAVLINK_MSG_ID_ATTITUDE)
-ODOMETRY = layout(mavlink.MAVLINK_MSG_ID_ODOMETRY)
-HIL_GPS = layout(mavlink.MAVLINK_MSG_ID_HIL_GPS)
-HIL_SENSOR = layout(mavlink.MAVLINK_MSG_ID_HIL_SENSOR)
-HIL_ACTUATOR_CONTROLS = layout(mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS)
-HEARTBEAT = layout(mavlink.MAVLINK_MSG_ID_HEARTBEAT)
+# Where the fields the plant reads sit in the contract's wire tuples.
 _HAC_TIME = HIL_ACTUATOR_CONTROLS.index("time_usec")
 _HAC_CONTROLS = HIL_ACTUATOR_CONTROLS.index("controls")
 _HAC_MODE = HIL_ACTUATOR_CONTROLS.index("mode")
@@ -256,7 +251,7 @@ class PlantLink:
             except OSError:
                 pass
         errors = self.socket.recv_errors
-        frames = self.socket.receive_frames(self._budget, until_ns, stop_on)
+        frames = self.socket.receive_frames(self._budget, until_ns, stop_on, defer_tlog=True)
         if self.socket.recv_errors != errors:
             self.counters.add("recv_error", self.socket.recv_errors - errors)
         return frames
@@ -298,6 +293,7 @@ class PlantRunner:
         self._resend_ns = int(lp.resend_interval_s * 1e9)
         self._restart_on_change = lp.restart_on_peer_change
         self.encoder = TickEncoder(link.encoder)
+        self.gc = IdleCollector()
         self.stop = False
         self.peer: tuple[str, int] | None = None
         self.k = 0
@@ -454,6 +450,7 @@ class PlantRunner:
                 now = time.monotonic_ns()
                 if not pacing and now >= self._sent_ns + self._resend_ns:
                     self._resend_tick()
+                    self.gc.idle()  # a long wait (peer slow or lost): collection must not stall
                 if not self._lost and now >= self._last_reply_ns + self._timeout_ns:
                     self._declare_lost(now)
             return None
@@ -475,11 +472,11 @@ class PlantRunner:
         if self.realtime:
             mode += f", speed factor {1e9 / self.rate_hz / self.period_ns:g}"
         self.emit(f"listening on {host}:{port} ({mode}); waiting for an autopilot HEARTBEAT")
-        gc.collect()  # while the autopilot starts: start-up objects leave the collector's view, so the
-        gc.freeze()  # collections during the flight stay short
+        self.gc.start()  # start-up objects frozen, automatic collection off: collected in idle time
         note_ns = time.monotonic_ns()
         while not self.stop and self.peer is None:
             self._pump(time.monotonic_ns() + 1e9, None)
+            self.gc.idle()
             if time.monotonic_ns() - note_ns > 10e9:
                 note_ns = time.monotonic_ns()
                 self.emit(f"still waiting for an autopilot HEARTBEAT on {host}:{port}")
@@ -500,17 +497,22 @@ class PlantRunner:
         """Run until ``duration_s`` of simulated time has been stepped, or ``stop`` is set; → summary."""
         self.k = 0
         self._prepare_tick()
-        if self._wait_for_peer():
-            self._start_ns = time.monotonic_ns()  # wall time and plant_timing.csv count from the first tick
-            self._loop()
-            self._wall_s = (time.monotonic_ns() - self._start_ns) * 1e-9
+        try:
+            if self._wait_for_peer():
+                self._start_ns = time.monotonic_ns()  # wall time and plant_timing.csv count from the first tick
+                self._loop()
+                self._wall_s = (time.monotonic_ns() - self._start_ns) * 1e-9
+        finally:
+            self.gc.stop()
         return self.summary()
 
     def _format_logs(self) -> None:
-        """Turn the stored log rows into text (and write every ``flush_rows``): done while the loop waits."""
+        """Turn the stored log rows into text (and write every ``flush_rows``), collect garbage
+        (:class:`~sitl_common.tickloop.IdleCollector`): done while the loop waits."""
         for log in (self.flightlog, self.timing_log):
             if log is not None:
                 log.idle()
+        self.gc.idle()
 
     def _loop(self) -> None:
         """Lockstep: send, format the logs while the autopilot computes (it runs on the other core), await
@@ -562,6 +564,7 @@ class PlantRunner:
             "peer_losses": self.peer_losses,
             "restarts": self.restarts,
             "bad_input": self.link.bad_input(),
+            "gc_collections": list(self.gc.collections),  # by generation, run in idle time
         })
         return out
 

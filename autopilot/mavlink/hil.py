@@ -14,7 +14,14 @@
   same reply again without a second control step; ``time_usec`` going backwards is a physics reset;
 - a sample whose matching ATTITUDE/ODOMETRY is missing or holds a non-finite value is *rejected*: the
   controller is not stepped, the client decides what to fly (see :class:`HilClient`);
-- HEARTBEAT at ``heartbeat_hz`` to the plant, "plant lost"/"plant back" lines, drop counters.
+- HEARTBEAT to the plant: every :data:`CONNECT_HEARTBEAT_S` until the plant's first data arrives (and again
+  while it is lost), so a plant started at the same moment starts flying within that interval, then at
+  ``heartbeat_hz``; "plant lost"/"plant back" lines, drop counters.
+
+The app feeds it CRC-checked frames (:meth:`HilLink.handle_frame`): the tick's ATTITUDE, ODOMETRY and
+HIL_SENSOR are read as ``struct`` wire tuples (no pymavlink message object on the sensor→actuator path) and
+the reply is framed straight from its values; :meth:`HilLink.handle` takes message objects (the service
+interface) and does the same.
 """
 
 from __future__ import annotations
@@ -28,7 +35,8 @@ import numpy as np
 
 from autopilot.config import HilParams
 from autopilot.control.types import Measurement
-from sitl_common.mavlink_wire import Peer, mavlink
+from sitl_common.hil_contract import ATTITUDE, HEARTBEAT, HIL_ACTUATOR_CONTROLS, HIL_GPS, HIL_SENSOR, ODOMETRY
+from sitl_common.mavlink_wire import MAGIC_V2, FrameEncoder, Layout, Peer, layout, mavlink
 
 #: Reasons a sample is rejected (counted in ``HilLink.rejected``).
 REJECT_KINDS = ("non_finite", "missing_attitude", "missing_odometry", "bad_odometry_frame")
@@ -39,6 +47,19 @@ MODE_FLAG_CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED  # PX4 sets it in e
 MODE_FLAG_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 FLAG_LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 _ZEROS16 = [0.0] * 16
+#: HEARTBEAT interval (s) while no plant data has arrived yet or the plant is lost: a plant that starts at
+#: the same moment as the autopilot (or restarts) gets its peer within this time instead of up to 1 s.
+CONNECT_HEARTBEAT_S = 0.02
+
+# Where the fields the link reads sit in the contract's wire tuples (Layout.unpack).
+_ATT_TIME, _ATT_EULER = ATTITUDE.index("time_boot_ms"), ATTITUDE.index("roll")  # roll, pitch, yaw follow
+_ODO_TIME, _ODO_POS, _ODO_FRAME = ODOMETRY.index("time_usec"), ODOMETRY.index("x"), ODOMETRY.index("frame_id")
+_SEN_TIME, _SEN_ACC, _SEN_GYRO = HIL_SENSOR.index("time_usec"), HIL_SENSOR.index("xacc"), HIL_SENSOR.index("xgyro")
+_SEN_ID = HIL_SENSOR.index("id")
+_PACKER = FrameEncoder(0, 0)  # frames for message objects handed to HilLink.handle (never sent)
+# HIL_ACTUATOR_CONTROLS in wire order: time_usec, flags, controls[16], mode (framed by FrameEncoder.frame)
+assert (HIL_ACTUATOR_CONTROLS.index("flags"), HIL_ACTUATOR_CONTROLS.index("controls"),
+        HIL_ACTUATOR_CONTROLS.index("mode")) == (1, 2, 18)
 
 
 @dataclass
@@ -99,13 +120,16 @@ class HilLink:
     handles = frozenset({"ATTITUDE", "ODOMETRY", "HIL_SENSOR", "HIL_GPS", "HEARTBEAT"})
 
     def __init__(self, params: HilParams, plant: Peer, omega_max_rad_s: float, client: HilClient,
-                 send: Callable[[Any, Peer], Any], log: Callable[[str], None],
-                 clock_ns: Callable[[], int] = time.perf_counter_ns, timer=None) -> None:
+                 send_frame: Callable[[bytes, Peer], Any], log: Callable[[str], None],
+                 clock_ns: Callable[[], int] = time.perf_counter_ns, timer=None,
+                 encoder: FrameEncoder | None = None) -> None:
+        """``send_frame(frame, peer)`` sends one MAVLink 2 frame; ``encoder`` frames them (default: ids 1/1)."""
         self.params = params
         self.plant = plant
         self.omega_max_rad_s = omega_max_rad_s
         self.client = client
-        self._send = send
+        self._send_frame = send_frame
+        self.encoder = encoder or FrameEncoder(1, 1)
         self._log = log
         self._clock_ns = clock_ns
         self.timer = timer  # an autopilot.timing.TickTimer (optional)
@@ -115,49 +139,84 @@ class HilLink:
         self.non_finite_commands = 0
         self.ticks = 0
         self.resets = 0
-        self.gps: Any = None  # latest HIL_GPS (for GCS telemetry later)
-        self._attitude: Any = None
-        self._odometry: Any = None
+        self.gps: Any = None  # latest HIL_GPS message object (the vehicle's GPS fix, GCS telemetry)
+        self.heartbeats = 0
+        self._attitude: tuple | None = None  # wire tuples of the latest ATTITUDE and ODOMETRY
+        self._odometry: tuple | None = None
         self._last_time_usec: int | None = None
-        self._last_reply: Any = None
+        self._last_reply: tuple | None = None  # wire values of the last HIL_ACTUATOR_CONTROLS
         self._last_rx_s: float | None = None
         self._plant_lost = False
         self._waiting_reported = False
         self._start_s: float | None = None
         self._next_heartbeat_s = 0.0
         self._warned: set[str] = set()
-        self._handlers = {"ATTITUDE": self._on_attitude, "ODOMETRY": self._on_odometry,
-                          "HIL_SENSOR": self._on_sensor, "HIL_GPS": self._on_gps, "HEARTBEAT": None}
 
     # --- service interface -------------------------------------------------------------------------------
+    def handle_frame(self, lay: Layout, frame: bytes, peer: Peer, now_s: float) -> None:
+        """One CRC-checked frame from the HIL socket (the fast path: wire tuples, no message objects)."""
+        if not self._from_plant(peer, now_s):
+            return
+        if lay is HIL_SENSOR:
+            self._on_sensor(lay.unpack(frame))
+        elif lay is ATTITUDE:
+            self._attitude = lay.unpack(frame)
+        elif lay is ODOMETRY:
+            self._odometry = lay.unpack(frame)
+        elif lay is HIL_GPS:
+            self.gps = lay.message(frame)  # 10 Hz: the vehicle and the GCS telemetry take message objects
+        elif lay is not HEARTBEAT:
+            self._count_ignored("unhandled_type", f"{lay.name} on the HIL link")
+
     def handle(self, msg: Any, peer: Peer, now_s: float) -> None:
+        """:meth:`handle_frame` for a pymavlink message object (the service interface): its own MAVLink 2
+        frame when it came off the wire, else the frame it packs to."""
+        lay = layout(type(msg).id)
+        if lay is None:
+            if self._from_plant(peer, now_s):
+                self._count_ignored("unhandled_type", f"{msg.get_type()} on the HIL link")
+            return
+        frame = msg.get_msgbuf()
+        if not frame or frame[0] != MAGIC_V2:
+            frame = _PACKER.pack(msg)
+        self.handle_frame(lay, bytes(frame), peer, now_s)
+
+    def _from_plant(self, peer: Peer, now_s: float) -> bool:
         if peer != self.plant:
             self._count_ignored("foreign_source", f"HIL traffic from {peer[0]}:{peer[1]}, not the plant")
-            return
+            return False
+        if self._last_rx_s is None:
+            self._next_heartbeat_s = now_s + 1.0 / self.params.heartbeat_hz  # connected: the normal rate
         self._last_rx_s = now_s
         if self._plant_lost:
             self._plant_lost = False
+            self._next_heartbeat_s = now_s + 1.0 / self.params.heartbeat_hz
             self._log(f"plant back at {peer[0]}:{peer[1]}")
-        handler = self._handlers.get(msg.get_type(), self._unhandled)
-        if handler is not None:
-            handler(msg)
+        return True
+
+    def heartbeat_interval_s(self) -> float:
+        """1/heartbeat_hz while the plant talks; :data:`CONNECT_HEARTBEAT_S` before it first did and while lost."""
+        normal = 1.0 / self.params.heartbeat_hz
+        return normal if self.plant_alive else min(normal, CONNECT_HEARTBEAT_S)
 
     def poll(self, now_s: float) -> None:
         if self._start_s is None:
             self._start_s = now_s
         if now_s >= self._next_heartbeat_s:
-            self._next_heartbeat_s = now_s + 1.0 / self.params.heartbeat_hz
+            self._next_heartbeat_s = now_s + self.heartbeat_interval_s()
             self.send_heartbeat()
         timeout = self.params.plant_timeout_s
         if self._last_rx_s is None:
             if not self._waiting_reported and now_s - self._start_s >= timeout:
                 self._waiting_reported = True
-                self._log(f"no plant at {self.plant[0]}:{self.plant[1]} yet; sending HEARTBEAT at "
-                          f"{self.params.heartbeat_hz:g} Hz and waiting")
+                self._log(f"no plant at {self.plant[0]}:{self.plant[1]} yet; sending HEARTBEAT every "
+                          f"{self.heartbeat_interval_s() * 1e3:.0f} ms and waiting")
         elif not self._plant_lost and now_s - self._last_rx_s >= timeout:
             self._plant_lost = True
+            self._next_heartbeat_s = now_s  # the fast rate from now on, so a restarted plant finds us at once
             self._log(f"plant lost: nothing from {self.plant[0]}:{self.plant[1]} for {timeout:g} s; "
-                      f"still sending HEARTBEAT, will resume when it returns")
+                      f"still sending HEARTBEAT (every {self.heartbeat_interval_s() * 1e3:.0f} ms), "
+                      f"will resume when it returns")
 
     def next_deadline_s(self) -> float:
         """When :meth:`poll` next has work (the event loop blocks until then at most)."""
@@ -171,39 +230,34 @@ class HilLink:
     def send_heartbeat(self) -> None:
         base_mode = MODE_FLAG_CUSTOM | (MODE_FLAG_ARMED if self.armed else 0)
         state = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
-        self._send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC,
-                                                     base_mode, 0, state, 3), self.plant)
+        # wire order: custom_mode, type, autopilot, base_mode, system_status, mavlink_version
+        self._send_frame(self.encoder.frame(HEARTBEAT, 0, mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC,
+                                            base_mode, state, 3), self.plant)
+        self.heartbeats += 1
 
-    def _on_attitude(self, msg: Any) -> None:
-        self._attitude = msg
+    def _send_reply(self, values: tuple) -> None:
+        """HIL_ACTUATOR_CONTROLS from (time_usec, flags, controls[16], mode), framed with a fresh sequence."""
+        t_us, flags, controls, mode = values
+        self._send_frame(self.encoder.frame(HIL_ACTUATOR_CONTROLS, t_us, flags, *controls, mode), self.plant)
 
-    def _on_odometry(self, msg: Any) -> None:
-        self._odometry = msg
-
-    def _on_gps(self, msg: Any) -> None:
-        self.gps = msg
-
-    def _unhandled(self, msg: Any) -> None:
-        self._count_ignored("unhandled_type", f"{msg.get_type()} on the HIL link")
-
-    def _on_sensor(self, msg: Any) -> None:
+    def _on_sensor(self, sensor: tuple) -> None:
         recv_ns = self._clock_ns()
-        if msg.id != 0:
-            self._count_ignored("other_imu", f"HIL_SENSOR id {msg.id} (only IMU 0 drives the loop)")
+        if sensor[_SEN_ID] != 0:
+            self._count_ignored("other_imu", f"HIL_SENSOR id {sensor[_SEN_ID]} (only IMU 0 drives the loop)")
             return
-        t_us = msg.time_usec
+        t_us = sensor[_SEN_TIME]
         last = self._last_time_usec
         if last is not None:
             if t_us == last:  # the plant resent this tick: same reply, no second control step
                 self._count_ignored("duplicate_sensor", "HIL_SENSOR repeated (lost reply?): reply resent")
-                self._send(self._last_reply, self.plant)
+                self._send_reply(self._last_reply)
                 return
             if t_us < last:
                 self.resets += 1
                 self._log(f"physics reset: plant time went back from {last / 1e6:.3f} s to {t_us / 1e6:.3f} s; "
                           f"controller, observers and scenario restarted")
                 self.client.hil_reset()
-        sample = self._assemble(msg)
+        sample = self._assemble(t_us, sensor)
         act = self.client.hil_tick(sample)
         computed_ns = self._clock_ns()
         controls, bad = controls_from_speeds(act.motor_speeds_rad_s, self.omega_max_rad_s)
@@ -213,10 +267,9 @@ class HilLink:
         armed = bool(act.armed)
         if not armed:
             controls = _ZEROS16
-        flags = FLAG_LOCKSTEP if self.params.lockstep else 0
-        reply = mavlink.MAVLink_hil_actuator_controls_message(
-            t_us, controls, MODE_FLAG_CUSTOM | (MODE_FLAG_ARMED if armed else 0), flags)
-        self._send(reply, self.plant)
+        reply = (t_us, FLAG_LOCKSTEP if self.params.lockstep else 0, controls,
+                 MODE_FLAG_CUSTOM | (MODE_FLAG_ARMED if armed else 0))
+        self._send_reply(reply)
         reply_ns = self._clock_ns()
         if armed != self.armed:
             self.armed = armed
@@ -228,17 +281,17 @@ class HilLink:
             self.timer.record(t_us, recv_ns, computed_ns, reply_ns)
         self.client.hil_replied(sample, recv_ns, computed_ns, reply_ns)
 
-    def _assemble(self, sensor: Any) -> HilSample:
-        t_us = sensor.time_usec
+    def _assemble(self, t_us: int, sensor: tuple) -> HilSample:
         att, odo = self._attitude, self._odometry
-        if att is None or abs(att.time_boot_ms * 1000 - t_us) >= 1000:
+        if att is None or abs(att[_ATT_TIME] * 1000 - t_us) >= 1000:
             return self._reject(t_us, "missing_attitude", "no ATTITUDE for this HIL_SENSOR time")
-        if odo is None or odo.time_usec != t_us:
+        if odo is None or odo[_ODO_TIME] != t_us:
             return self._reject(t_us, "missing_odometry", "no ODOMETRY for this HIL_SENSOR time")
-        if odo.frame_id != mavlink.MAV_FRAME_LOCAL_NED:
-            return self._reject(t_us, "bad_odometry_frame", f"ODOMETRY frame_id {odo.frame_id}, expected LOCAL_NED")
-        values = (odo.x, odo.y, odo.z, att.roll, att.pitch, att.yaw, sensor.xgyro, sensor.ygyro, sensor.zgyro,
-                  sensor.xacc, sensor.yacc, sensor.zacc)
+        if odo[_ODO_FRAME] != mavlink.MAV_FRAME_LOCAL_NED:
+            return self._reject(t_us, "bad_odometry_frame",
+                                f"ODOMETRY frame_id {odo[_ODO_FRAME]}, expected LOCAL_NED")
+        values = (*odo[_ODO_POS:_ODO_POS + 3], *att[_ATT_EULER:_ATT_EULER + 3], *sensor[_SEN_GYRO:_SEN_GYRO + 3],
+                  *sensor[_SEN_ACC:_SEN_ACC + 3])
         if not _finite(values):
             return self._reject(t_us, "non_finite", "non-finite measurement rejected (not flown)")
         v = np.array(values)  # one allocation; the measurement's vectors are views into it
@@ -263,8 +316,9 @@ class HilLink:
 
     def counters(self) -> dict:
         return {"ticks": self.ticks, "resets": self.resets, "rejected": dict(self.rejected),
-                "ignored": dict(self.ignored), "non_finite_commands": self.non_finite_commands}
+                "ignored": dict(self.ignored), "non_finite_commands": self.non_finite_commands,
+                "heartbeats": self.heartbeats}
 
 
 __all__ = ["HilLink", "HilSample", "Actuation", "HilClient", "REJECT_KINDS", "IGNORE_KINDS",
-           "controls_from_speeds", "FLAG_LOCKSTEP", "MODE_FLAG_ARMED", "MODE_FLAG_CUSTOM"]
+           "controls_from_speeds", "FLAG_LOCKSTEP", "MODE_FLAG_ARMED", "MODE_FLAG_CUSTOM", "CONNECT_HEARTBEAT_S"]

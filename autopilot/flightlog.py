@@ -56,16 +56,16 @@ _NO_COMMAND = (_NAN,) * (6 * 6 + 4 + 4 + 2)
 def reference_values(ref: Reference | None) -> tuple:
     if ref is None:
         return _NO_REFERENCE
-    return (*ref.position_ned_m.tolist(), *ref.velocity_ned_mps.tolist(), *ref.acceleration_ned_mps2.tolist(),
+    return (*ref.position_ned_m, *ref.velocity_ned_mps, *ref.acceleration_ned_mps2,
             float(ref.yaw_rad), float(ref.yaw_rate_rad_s), float(ref.yaw_acc_rad_s2))
 
 
 def measurement_values(meas: Measurement | None) -> tuple:
     if meas is None:
         return _NO_MEASUREMENT
-    gyro = _NAN3 if meas.gyro_rad_s is None else tuple(meas.gyro_rad_s.tolist())
-    accel = _NAN3 if meas.accel_mps2 is None else tuple(meas.accel_mps2.tolist())
-    return (*meas.position_ned_m.tolist(), *meas.euler_rad.tolist(), *gyro, *accel)
+    gyro = _NAN3 if meas.gyro_rad_s is None else meas.gyro_rad_s
+    accel = _NAN3 if meas.accel_mps2 is None else meas.accel_mps2
+    return (*meas.position_ned_m, *meas.euler_rad, *gyro, *accel)
 
 
 def command_values(cmd: Command | None) -> tuple:

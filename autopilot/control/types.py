@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -10,15 +11,18 @@ import numpy as np
 CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 
 
-@dataclass
+Vec3 = Sequence[float]  # three floats: a tuple on the per-tick path, or a (3,) array
+
+
+@dataclass(slots=True)
 class Measurement:
     """What the autopilot measures: the paper's available outputs (position and attitude only)."""
 
     t_s: float
-    position_ned_m: np.ndarray  # (3,)
-    euler_rad: np.ndarray  # (3,) roll, pitch, yaw (ZYX)
-    gyro_rad_s: np.ndarray | None = None  # (3,) body rates, FRD (IMU; not used by the paper's laws)
-    accel_mps2: np.ndarray | None = None  # (3,) specific force, FRD
+    position_ned_m: Vec3
+    euler_rad: Vec3  # roll, pitch, yaw (ZYX)
+    gyro_rad_s: Vec3 | None = None  # body rates, FRD (IMU; not used by the paper's laws)
+    accel_mps2: Vec3 | None = None  # specific force, FRD
 
 
 @dataclass

@@ -294,9 +294,8 @@ class HilLink:
                   *sensor[_SEN_ACC:_SEN_ACC + 3])
         if not _finite(values):
             return self._reject(t_us, "non_finite", "non-finite measurement rejected (not flown)")
-        v = np.array(values)  # one allocation; the measurement's vectors are views into it
-        meas = Measurement(t_s=t_us * 1e-6, position_ned_m=v[0:3], euler_rad=v[3:6], gyro_rad_s=v[6:9],
-                           accel_mps2=v[9:12])
+        meas = Measurement(t_s=t_us * 1e-6, position_ned_m=values[0:3], euler_rad=values[3:6],
+                           gyro_rad_s=values[6:9], accel_mps2=values[9:12])  # float tuples (per-tick message)
         return HilSample(t_us, meas)
 
     # --- bookkeeping --------------------------------------------------------------------------------------

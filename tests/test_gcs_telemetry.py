@@ -443,6 +443,26 @@ def test_live_gain_change_keeps_the_estimate_and_the_hover(tmp_path):
     assert max(abs(v + 5.0) for v in z[k:]) < 0.05  # no transient: the hover holds within 5 cm
 
 
+def test_omega_max_is_saved_for_the_next_start_not_applied_in_flight(tmp_path):
+    """MOT_OMEGA_MAX is also the HIL normalisation controls = Ω/Ω_max, which must match the plant's: a PARAM_SET
+    is echoed and saved, but the running allocator keeps the Ω_max the flight started with."""
+    sim = SimVehicle(tmp_path)
+    g = GroundLink(sim.address)
+    try:
+        g.send(g.mav.param_set_encode(1, 1, b"MOT_OMEGA_MAX", 900.0, M.MAV_PARAM_TYPE_REAL32))
+        echo = g.expect("PARAM_VALUE", 3.0, where=lambda m: m.param_id == "MOT_OMEGA_MAX")
+        assert echo is not None and echo.param_value == pytest.approx(900.0)
+        assert sim.store.config.vehicle.omega_max_rad_s == pytest.approx(900.0)
+        g.send(g.mav.param_set_encode(1, 1, b"ASMC_LAM_Z", 3.0, M.MAV_PARAM_TYPE_REAL32))  # a live one, after it
+        assert g.expect("PARAM_VALUE", 3.0, where=lambda m: m.param_id == "ASMC_LAM_Z") is not None
+        assert sim.wait(lambda v: v.controller.position.channels[2].lam == 3.0)
+        with sim.lock:
+            assert sim.vehicle.controller.allocator.w_max == pytest.approx(1000.0 ** 2)
+    finally:
+        g.close()
+        sim.close()
+
+
 # ------------------------------------------------------------------------------------------------ failsafes, app
 def test_gcs_heartbeat_loss_returns_the_vehicle(tmp_path):
     """COM_DL_LOSS_T after the last GCS HEARTBEAT (wall clock) the vehicle returns (NAV_DLL_ACT = 2), announced."""

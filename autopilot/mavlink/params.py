@@ -130,7 +130,8 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
     _real("NOM_ARM_LEN", "vehicle.arm_length_m", 0.01, 5.0, "Arm length l [m]"),
     _real("NOM_CT", "vehicle.thrust_coeff", 1e-9, 1e-2, "Rotor thrust coefficient C_T [N s^2/rad^2]"),
     _real("NOM_CQ", "vehicle.moment_coeff", 1e-11, 1e-3, "Rotor moment coefficient C_tau [N m s^2/rad^2]"),
-    _real("MOT_OMEGA_MAX", "vehicle.omega_max_rad_s", 10.0, 1e4, "Max rotor speed Omega_max [rad/s]"),
+    # Ω_max is also the HIL normalisation (controls = Ω/Ω_max), which must match the plant's: next start only
+    _real("MOT_OMEGA_MAX", "vehicle.omega_max_rad_s", 10.0, 1e4, "Max rotor speed Omega_max [rad/s]", live=False),
     _real("MOT_SPIN_ARM", "vehicle.idle_speed_fraction", 0.0, 0.49, "Armed idle motor speed, x Omega_max"),
     _real("NOM_GRAVITY", "vehicle.gravity_mps2", 9.0, 10.5, "Gravity [m/s^2]"),
     _real("THR_MIN", "vehicle.thrust_min_n", 0.0, 500.0, "Min collective thrust [N]"),

@@ -315,9 +315,10 @@ class Vehicle:
                 self.commander.set_origin(origin)
 
     def reconfigure(self, config: AutopilotConfig) -> None:
-        """Accepted parameters (applied in :meth:`after_tick`). The controller's choice and rate are kept: they
-        apply at the next start."""
-        self._pending = dataclasses.replace(config, controller=self.config.controller)
+        """Accepted parameters (applied in :meth:`after_tick`). The controller's choice and rate and Ω_max (also
+        the HIL normalisation, which must match the plant's) are kept: they apply at the next start."""
+        keep_omega = dataclasses.replace(config.vehicle, omega_max_rad_s=self.config.vehicle.omega_max_rad_s)
+        self._pending = dataclasses.replace(config, controller=self.config.controller, vehicle=keep_omega)
 
     # ------------------------------------------------------------------------------------------ the tick
     def tick(self, t_s: float, measurement: Measurement | None, *, gcs_link_alive: bool,

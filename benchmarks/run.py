@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -17,7 +19,7 @@ from autopilot.config import load_config as load_autopilot_config
 from autopilot.control.controllers import make_controller
 from autopilot.control.types import Measurement
 from autopilot.guidance.trajectory import PaperTrajectory
-from benchmarks.lockstep import bench_lockstep, bench_realtime
+from benchmarks.lockstep import bench_lockstep, bench_realtime, use_bytecode_cache
 from gcs_tools.inprocess import fly_inprocess
 from sitl_plant.config import load_config as load_plant_config
 from sitl_plant.plant import Plant
@@ -74,8 +76,12 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", choices=sorted(BENCHES), default=None)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    for name in args.only or BENCHES:
-        BENCHES[name](args.repeat)
+    names = args.only or list(BENCHES)
+    with tempfile.TemporaryDirectory(prefix="bench-pycache-") as cache:
+        if {"lockstep", "realtime"} & set(names):  # process start-up as an installed package has it
+            use_bytecode_cache(Path(cache))
+        for name in names:
+            BENCHES[name](args.repeat)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ permitted, else exactly one warning line and normal scheduling.
 from __future__ import annotations
 
 import gc
+import os
 import weakref
 
 import pytest
@@ -96,8 +97,8 @@ def test_fifo_priority_is_set_or_refused_in_one_line():
         assert "policy False False" in out and out.count("warning: cannot run at real-time priority") == 1
 
 
-@pytest.mark.skipif(not hasattr(__import__("os"), "geteuid") or __import__("os").geteuid() != 0,
-                    reason="dropping privileges needs root")
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                    reason="the test drops root privileges in a child: it needs to start as root (CI does)")
 def test_fifo_priority_without_privileges_degrades_to_normal():
     out = _fifo_child("drop")
     assert "policy False False" in out and out.count("warning: cannot run at real-time priority") == 1

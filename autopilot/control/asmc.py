@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from autopilot.config import VehicleModel
-from autopilot.control.fxteso import sign
+from autopilot.control.fxteso import sig_half, sign
 
 TWO_PI = 2.0 * math.pi
 
@@ -53,8 +53,7 @@ class AdaptiveGain:
         """Advance K1 by one period of ``dt`` s for the sliding variable ``sigma``; return the new K1."""
         k, k_min = self.value, self.k_min
         if k > k_min:
-            excess = abs(sigma) - self.mu
-            k += dt * self.rate * (1.0 if excess > 0.0 else (-1.0 if excess < 0.0 else 0.0))  # sign(|σ| − μ)
+            k += dt * self.rate * sign(abs(sigma) - self.mu)
         else:
             k += dt * k_min
         k = self.value = k if k > k_min else k_min
@@ -77,8 +76,7 @@ class ASMCLaw:
 
     def nu(self, sigma: float, dt: float) -> float:
         """ν for this period (uses the current K1, then advances K1 over ``dt``)."""
-        root = math.sqrt(sigma) if sigma >= 0.0 else -math.sqrt(-sigma)  # sig^½(σ)
-        out = -self.k1.value * root - self.k2 * sigma
+        out = -self.k1.value * sig_half(sigma) - self.k2 * sigma
         self.k1.step(sigma, dt)
         return out
 
@@ -101,8 +99,7 @@ class SuperTwistingLaw:
 
     def nu(self, sigma: float, dt: float) -> float:
         z1 = self.zeta1.value
-        root = math.sqrt(sigma) if sigma >= 0.0 else -math.sqrt(-sigma)  # sig^½(σ)
-        out = -z1 * root + self.integral
+        out = -z1 * sig_half(sigma) + self.integral
         self.integral -= dt * 0.5 * self.zeta3 * z1 * sign(sigma)
         self.zeta1.step(sigma, dt)
         return out

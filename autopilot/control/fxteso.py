@@ -36,6 +36,11 @@ def sign(x: float) -> float:
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
+def sig_half(x: float) -> float:
+    """sig^½(x) = sqrt(|x|) sign(x), by the correctly rounded ``math.sqrt`` (the ASMC laws, eqs 46, 83)."""
+    return math.sqrt(x) if x >= 0.0 else -math.sqrt(-x)
+
+
 def sig(x: float, r: float) -> float:
     """sig^r(x) = |x|^r sign(x) (Section 2)."""
     if x > 0.0:
@@ -94,23 +99,25 @@ class ExtendedStateObserver(ABC):
         h = self.dt if dt is None else dt
         y_prev = y if self._y_prev is None else self._y_prev
         self._y_prev = y
-        z1 = self.z1
         if self.max_substeps > 1:
-            e = y_prev - z1
+            e = y_prev - self.z1
             if SUBSTEP_RHO < h * self.bandwidth(e if -ERROR_LIMIT <= e <= ERROR_LIMIT else ERROR_LIMIT):
                 return self._substeps(y_prev, y, bu, h)
-        # one sub-step covers the period (the usual case near convergence): predict, correct with y
-        z2, z3 = self.z2, self.z3
-        w = z3 + bu
-        z1 += h * (z2 + 0.5 * h * w)
-        z2 += h * w
-        e = y - z1
-        g1, g2, g3 = self.injection(e if -ERROR_LIMIT <= e <= ERROR_LIMIT else math.copysign(ERROR_LIMIT, e))
-        self.z1 = z1 = z1 + h * g1
-        self.z2 = z2 = z2 + h * g2
-        self.z3 = z3 = z3 + h * g3
+        # one sub-step covers the period (the usual case near convergence): no sub-step bookkeeping
+        self.z1, self.z2, self.z3 = z = self._substep(self.z1, self.z2, self.z3, h, bu, y)
         self.last_substeps = 1
-        return z1, z2, z3
+        return z
+
+    def _substep(self, z1: float, z2: float, z3: float, d: float, bu: float, y_end: float
+                 ) -> tuple[float, float, float]:
+        """One sub-step of ``d`` s: predict exactly for the chain with ẑ3 + b̂u held, then correct with the
+        innovation against ``y_end``, the measurement at the sub-step's end."""
+        w = z3 + bu
+        z1 += d * (z2 + 0.5 * d * w)
+        z2 += d * w
+        e = y_end - z1
+        g1, g2, g3 = self.injection(e if -ERROR_LIMIT <= e <= ERROR_LIMIT else math.copysign(ERROR_LIMIT, e))
+        return z1 + d * g1, z2 + d * g2, z3 + d * g3
 
     def _substeps(self, y_prev: float, y: float, bu: float, h: float) -> tuple[float, float, float]:
         """:meth:`update` in adaptive sub-steps, the measurement interpolated linearly from y_prev to y."""
@@ -119,7 +126,7 @@ class ExtendedStateObserver(ABC):
         done = 0.0
         n = 0
         nmax = self.max_substeps
-        injection, bandwidth = self.injection, self.bandwidth
+        bandwidth = self.bandwidth
         while done < h:
             rest = h - done
             left = nmax - n
@@ -129,17 +136,8 @@ class ExtendedStateObserver(ABC):
                 e = y_prev + dy * (done / h) - z1
                 d = SUBSTEP_RHO / bandwidth(e if -ERROR_LIMIT <= e <= ERROR_LIMIT else ERROR_LIMIT)
                 d = rest if d >= rest else max(d, rest / left)
-            # predict: exact for the chain with ẑ3 + b̂u held over the sub-step
-            w = z3 + bu
-            z1 += d * (z2 + 0.5 * d * w)
-            z2 += d * w
             done = h if d == rest else done + d
-            # correct with the interpolated measurement at the end of the sub-step
-            e = y_prev + dy * (done / h) - z1
-            g1, g2, g3 = injection(e if -ERROR_LIMIT <= e <= ERROR_LIMIT else math.copysign(ERROR_LIMIT, e))
-            z1 += d * g1
-            z2 += d * g2
-            z3 += d * g3
+            z1, z2, z3 = self._substep(z1, z2, z3, d, bu, y_prev + dy * (done / h))
             n += 1
         self.z1, self.z2, self.z3 = z1, z2, z3
         self.last_substeps = n
@@ -185,4 +183,4 @@ def fxteso_for_channel(gains: FxtESOGains, channel: int, dt: float, z1_0: float 
                   gains.alphas, gains.betas, gains.chi[i], dt, (z1_0, 0.0, 0.0), gains.max_substeps)
 
 
-__all__ = ["sign", "sig", "fastest_pole", "ExtendedStateObserver", "FxtESO", "fxteso_for_channel", "SUBSTEP_RHO", "ERROR_LIMIT"]
+__all__ = ["sign", "sig", "sig_half", "fastest_pole", "ExtendedStateObserver", "FxtESO", "fxteso_for_channel", "SUBSTEP_RHO", "ERROR_LIMIT"]

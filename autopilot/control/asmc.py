@@ -18,25 +18,18 @@ import math
 
 import numpy as np
 
+from autopilot.angles import wrap_pi
 from autopilot.config import VehicleModel
 from autopilot.control.fxteso import sig_half, sign
+from autopilot.control.state import Stateful
 
-TWO_PI = 2.0 * math.pi
 
 
 def _clamp(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
-def wrap_pi(angle_rad: float) -> float:
-    """Wrap an angle to (−π, π]."""
-    a = math.fmod(angle_rad + math.pi, TWO_PI)
-    if a <= 0.0:
-        a += TWO_PI
-    return a - math.pi
-
-
-class AdaptiveGain:
+class AdaptiveGain(Stateful):
     """Eq 47 (and eq 84, the same law): K̇1 = k sign(|σ| − μ) while K1 > k_min, K̇1 = k_min at or below it.
 
     Euler-integrated with the control period; K1(0) = k_min and K1 never drops below k_min.
@@ -46,8 +39,15 @@ class AdaptiveGain:
         self.rate, self.mu, self.k_min = float(rate), float(mu), float(k_min)
         self.value = self.k_min
 
+    STATE = ("value",)
+
     def reset(self) -> None:
         self.value = self.k_min
+
+    def import_state(self, state) -> None:
+        """The carried-over gain, but never below this law's own k_min."""
+        super().import_state(state)
+        self.value = max(float(self.value), self.k_min)
 
     def step(self, sigma: float, dt: float) -> float:
         """Advance K1 by one period of ``dt`` s for the sliding variable ``sigma``; return the new K1."""
@@ -60,8 +60,10 @@ class AdaptiveGain:
         return k
 
 
-class ASMCLaw:
+class ASMCLaw(Stateful):
     """Auxiliary law eq 46: ν = −K1 sig^½(σ) − K2 σ, with K1 adapted by eq 47."""
+
+    PARTS = ("k1",)
 
     def __init__(self, k2: float, gain: AdaptiveGain):
         self.k2 = float(k2)
@@ -81,8 +83,11 @@ class ASMCLaw:
         return out
 
 
-class SuperTwistingLaw:
+class SuperTwistingLaw(Stateful):
     """Auxiliary law eq 83: ν = −ζ1 sig^½(σ) − ∫ (ζ2/2) sign(σ) dt, ζ2 = ζ3 ζ1, ζ1 adapted by eq 84."""
+
+    STATE = ("integral",)
+    PARTS = ("zeta1",)
 
     def __init__(self, zeta3: float, gain: AdaptiveGain):
         self.zeta3 = float(zeta3)
@@ -105,8 +110,11 @@ class SuperTwistingLaw:
         return out
 
 
-class SlidingChannel:
+class SlidingChannel(Stateful):
     """One channel's sliding surface and commanded acceleration a = r̈ − λ ė + ν − ξ̂3 (``compensate``)."""
+
+    STATE = ("sigma",)
+    PARTS = ("law",)
 
     def __init__(self, lam: float, law: ASMCLaw | SuperTwistingLaw, compensate: bool = True):
         self.lam = float(lam)
@@ -141,13 +149,15 @@ def _expm(a: np.ndarray) -> np.ndarray:
     return result
 
 
-class CommandFilter:
+class CommandFilter(Stateful):
     """Second-order command filter r'' = ωn² (u − r) − 2 ζ ωn r', discretised exactly for an input
     interpolated linearly between samples (first-order hold, so r̈ has no jumps at the samples).
 
     Gives the desired roll/pitch of the position loop and the derivatives the attitude law (45) needs but
     the asin of eqs 54-55 does not provide analytically.
     """
+
+    STATE = ("r", "r_dot", "_u_prev")
 
     def __init__(self, wn_rad_s: float, zeta: float, dt: float):
         self.wn, self.zeta = float(wn_rad_s), float(zeta)
@@ -182,7 +192,7 @@ class CommandFilter:
         return r, rd, self.wn * (self.wn * (u - r) - 2.0 * self.zeta * rd)
 
 
-class PositionLaw:
+class PositionLaw(Stateful):
     """Eqs 52-56 (re-derived for T ≥ 0 and the standard rotation, docs/decisions.md D1, D2, D4, D7).
 
     Nominal model: ẍ = −(T/m_u)(cφ sθ cψ + sφ sψ) + ξ3x, ÿ = −(T/m_u)(cφ sθ sψ − sφ cψ) + ξ3y,
@@ -193,6 +203,8 @@ class PositionLaw:
 
     #: Smallest cφ̂ cθ̂ used in eq 56 (guards the division at extreme estimated tilt).
     MIN_TILT_COS = 0.1
+    STATE = ("roll_d", "pitch_d")
+    PARTS = ("channels",)
 
     def __init__(self, vehicle: VehicleModel, channels: tuple[SlidingChannel, SlidingChannel, SlidingChannel]):
         self.mass = float(vehicle.mass_kg)
@@ -234,14 +246,13 @@ class PositionLaw:
             self.roll_d, self.pitch_d = roll_d, _clamp(pitch_d, -lim, lim)
         return thrust, self.roll_d, self.pitch_d
 
-    @property
-    def sigmas(self) -> tuple[float, float, float]:
-        return tuple(ch.sigma for ch in self.channels)
 
-
-class AttitudeLaw:
+class AttitudeLaw(Stateful):
     """Eq 45: τ = J (r̈ − λ ė + ν − ξ̂3) per axis, with φ_d, θ_d through command filters and the yaw reference
     (ψ_d, ψ̇_d, ψ̈_d) from the trajectory; the yaw error is wrapped to (−π, π]."""
+
+    STATE = ("reference",)
+    PARTS = ("channels", "filters")
 
     def __init__(self, inertia_kgm2: tuple[float, float, float],
                  channels: tuple[SlidingChannel, SlidingChannel, SlidingChannel],

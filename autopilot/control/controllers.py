@@ -24,6 +24,7 @@ from autopilot.control.asmc import (AdaptiveGain, ASMCLaw, AttitudeLaw, CommandF
                                     SuperTwistingLaw, wrap_pi)
 from autopilot.control.fxteso import ExtendedStateObserver, fxteso_for_channel
 from autopilot.control.neso import neso_for_channel
+from autopilot.control.state import Stateful
 from autopilot.control.types import Command, ControllerDiagnostics, Measurement, Reference
 from sitl_common.config import ConfigError
 
@@ -92,8 +93,15 @@ def _inputs(t, meas: Measurement, ref: Reference) -> tuple:
     return _checked_inputs(t, meas, ref)
 
 
-class CascadeController:
-    """Observers → position law → command filters → attitude law → allocation (see module docstring)."""
+class CascadeController(Stateful):
+    """Observers → position law → command filters → attitude law → allocation (see module docstring).
+
+    ``export_state()`` / ``import_state()`` carry the dynamic state (observers, sliding variables, adaptive
+    gains, integrals, command filters, desired attitude, clock) into a controller built alike with other gains.
+    """
+
+    STATE = ("_t_prev", "_yaw_unwrapped", "_bu")
+    PARTS = ("observers", "position", "attitude")
 
     def __init__(self, name: str, config: AutopilotConfig, observers: list[ExtendedStateObserver],
                  position: PositionLaw, attitude: AttitudeLaw, allocator: Allocator):

@@ -23,6 +23,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from autopilot.config import FxtESOGains
+from autopilot.control.state import Stateful
 
 #: Largest sub-step length times the local observer bandwidth (hω per sub-step) -- see docs/control.md.
 SUBSTEP_RHO = 0.2
@@ -55,12 +56,14 @@ def fastest_pole(c1: float, c2: float, c3: float) -> float:
     return float(np.max(np.abs(np.roots([1.0, c1, c2, c3]))))
 
 
-class ExtendedStateObserver(ABC):
+class ExtendedStateObserver(Stateful, ABC):
     """Shared discretisation of a third-order ESO; subclasses give the injection terms and local bandwidth.
 
     ``update(y, bu, dt)`` integrates one control period of length ``dt`` s (default: the nominal period)
     with the nominal input ``bu`` held, ending at the sample ``y``, and returns ``(ẑ1, ẑ2, ẑ3)``.
     """
+
+    STATE = ("z1", "z2", "z3", "_y_prev", "last_substeps")
 
     def __init__(self, dt: float, z0: tuple[float, float, float] = (0.0, 0.0, 0.0), max_substeps: int = 64):
         if not (dt > 0.0 and math.isfinite(dt)):

@@ -27,11 +27,15 @@ class Measurement:
 
 @dataclass
 class Reference:
-    """A reference with analytic derivatives (what the ASMC needs as feed-forward)."""
+    """A reference with analytic derivatives (what the ASMC needs as feed-forward).
 
-    position_ned_m: np.ndarray  # (3,)
-    velocity_ned_mps: np.ndarray  # (3,)
-    acceleration_ned_mps2: np.ndarray  # (3,)
+    Vectors are (3,) arrays where guidance does vector arithmetic on them (waypoint legs) or float tuples where
+    they are sampled once per tick (eq 78); every consumer accepts either.
+    """
+
+    position_ned_m: Vec3
+    velocity_ned_mps: Vec3
+    acceleration_ned_mps2: Vec3
     yaw_rad: float = 0.0
     yaw_rate_rad_s: float = 0.0
     yaw_acc_rad_s2: float = 0.0

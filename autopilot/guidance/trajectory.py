@@ -32,7 +32,7 @@ class PaperTrajectory:
     yaw_rate_rad_s: float = 0.3
 
     def sample(self, t: float) -> Reference:
-        """The reference at time ``t`` s with analytic first and second derivatives."""
+        """The reference at time ``t`` s with analytic first and second derivatives (float tuples: one per tick)."""
         t = float(t)
         w = self.omega_rad_s
         if t > self.hover_until_s:
@@ -48,8 +48,8 @@ class PaperTrajectory:
             z, vz = -self.hover_altitude_m - self.climb_rate_mps * (t - self.climb_from_s), -self.climb_rate_mps
         else:
             z, vz = -self.hover_altitude_m, 0.0
-        return Reference(position_ned_m=np.array([x, y, z]), velocity_ned_mps=np.array([vx, vy, vz]),
-                         acceleration_ned_mps2=np.array([axx, ayy, 0.0]), yaw_rad=yaw, yaw_rate_rad_s=yaw_rate,
+        return Reference(position_ned_m=(x, y, z), velocity_ned_mps=(vx, vy, vz),
+                         acceleration_ned_mps2=(axx, ayy, 0.0), yaw_rad=yaw, yaw_rate_rad_s=yaw_rate,
                          yaw_acc_rad_s2=0.0)
 
     def sample_array(self, t) -> dict[str, np.ndarray]:

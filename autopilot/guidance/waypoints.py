@@ -1,7 +1,7 @@
 """Smooth references between waypoints: straight legs with cosine speed ramps (pure math, no clock).
 
 Every move is a straight leg ``p(t) = p0 + u s(t)`` whose path coordinate ``s`` follows a 1-D speed profile
-made of *phases*: a cosine ramp from speed ``va`` to ``vb`` over ``T = π|vb − va| / (2 a_max)``
+made of *segments*: a cosine ramp from speed ``va`` to ``vb`` over ``T = π|vb − va| / (2 a_max)``
 
     v(τ) = va + (vb − va)(1 − cos(πτ/T))/2,   a(τ) = (vb − va) π/(2T) sin(πτ/T),   |a| ≤ a_max,
 
@@ -22,18 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autopilot.angles import wrap_pi
 from autopilot.config import GuidanceParams
 from autopilot.control.types import Reference
 
 _EPS = 1e-9
-
-
-def wrap_pi(angle_rad: float) -> float:
-    """Wrap an angle to (−π, π]."""
-    a = math.fmod(angle_rad + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
 
 
 def ramp_duration_s(dv: float, a_max: float) -> float:
@@ -42,15 +35,15 @@ def ramp_duration_s(dv: float, a_max: float) -> float:
 
 
 @dataclass(frozen=True)
-class Phase:
-    """One phase of a 1-D profile: cosine ramp from ``v_start`` to ``v_end`` (signed) or a cruise if equal."""
+class Segment:
+    """One segment of a 1-D profile: cosine ramp from ``v_start`` to ``v_end`` (signed) or a cruise if equal."""
 
     v_start: float
     v_end: float
     duration_s: float  # math.inf only for a final cruise
 
     def state(self, tau: float) -> tuple[float, float, float]:
-        """(distance, speed, acceleration) ``tau`` seconds into the phase."""
+        """(distance, speed, acceleration) ``tau`` seconds into the segment."""
         va, vb, T = self.v_start, self.v_end, self.duration_s
         if va == vb or T <= 0.0:
             return va * tau, va, 0.0
@@ -66,14 +59,14 @@ class Phase:
 
 
 class Profile1D:
-    """``x(τ)`` from ``x0`` through ``phases``; holds the end point (at rest) after the last finite phase."""
+    """``x(τ)`` from ``x0`` through ``segments``; holds the end point (at rest) after the last finite segment."""
 
-    def __init__(self, x0: float, phases: list[Phase]):
+    def __init__(self, x0: float, segments: list[Segment]):
         self.x0 = float(x0)
-        self.phases = [p for p in phases if p.duration_s > 0.0]
-        self._starts: list[tuple[float, float]] = []  # (τ at start, x at start) of each phase
+        self.segments = [p for p in segments if p.duration_s > 0.0]
+        self._starts: list[tuple[float, float]] = []  # (τ at start, x at start) of each segment
         tau, x = 0.0, self.x0
-        for p in self.phases:
+        for p in self.segments:
             self._starts.append((tau, x))
             tau += p.duration_s
             if math.isfinite(p.duration_s):
@@ -83,12 +76,12 @@ class Profile1D:
 
     def sample(self, tau: float) -> tuple[float, float, float]:
         """(x, ẋ, ẍ) at ``tau`` seconds from the profile's start (clamped to [0, end])."""
-        if not self.phases or tau <= 0.0:
-            v0 = self.phases[0].v_start if self.phases else 0.0
+        if not self.segments or tau <= 0.0:
+            v0 = self.segments[0].v_start if self.segments else 0.0
             return self.x0, v0, 0.0
         if tau >= self.duration_s:
-            return self.x_end, self.phases[-1].v_end, 0.0
-        for (t0, x0), p in zip(reversed(self._starts), reversed(self.phases)):
+            return self.x_end, self.segments[-1].v_end, 0.0
+        for (t0, x0), p in zip(reversed(self._starts), reversed(self.segments)):
             if tau >= t0:
                 s, v, a = p.state(tau - t0)
                 return x0 + s, v, a
@@ -109,10 +102,10 @@ def plan_move(x0: float, v0: float, x1: float, v_max: float, a_max: float) -> Pr
     vt = v0 * direction  # speed towards the target
     stop_dist = math.pi * v0 * v0 / (4.0 * a_max)
     if abs(v0) > _EPS and (vt < 0.0 or stop_dist > dist + 1e-12):
-        brake = Phase(v0, 0.0, ramp_duration_s(v0, a_max))
+        brake = Segment(v0, 0.0, ramp_duration_s(v0, a_max))
         x_stop = x0 + brake.distance
         rest = plan_move(x_stop, 0.0, x1, v_max, a_max)
-        return Profile1D(x0, [brake] + rest.phases)
+        return Profile1D(x0, [brake] + rest.segments)
     if dist <= _EPS and abs(v0) <= _EPS:
         return Profile1D(x0, [])
     vt = max(vt, 0.0)
@@ -120,15 +113,15 @@ def plan_move(x0: float, v0: float, x1: float, v_max: float, a_max: float) -> Pr
     ramps = math.pi * (abs(vp * vp - vt * vt) + vp * vp) / (4.0 * a_max)  # both ramps move forwards
     cruise_s = max(0.0, dist - ramps) / vp if vp > _EPS else 0.0
     s = direction
-    return Profile1D(x0, [Phase(s * vt, s * vp, ramp_duration_s(vp - vt, a_max)),
-                          Phase(s * vp, s * vp, cruise_s),
-                          Phase(s * vp, 0.0, ramp_duration_s(vp, a_max))])
+    return Profile1D(x0, [Segment(s * vt, s * vp, ramp_duration_s(vp - vt, a_max)),
+                          Segment(s * vp, s * vp, cruise_s),
+                          Segment(s * vp, 0.0, ramp_duration_s(vp, a_max))])
 
 
 def plan_cruise(x0: float, v0: float, v_target: float, a_max: float) -> Profile1D:
     """From ``x0`` at speed ``v0``, ramp to ``v_target`` and keep it for ever (e.g. a landing descent)."""
-    return Profile1D(x0, [Phase(v0, v_target, ramp_duration_s(v_target - v0, a_max)),
-                          Phase(v_target, v_target, math.inf)])
+    return Profile1D(x0, [Segment(v0, v_target, ramp_duration_s(v_target - v0, a_max)),
+                          Segment(v_target, v_target, math.inf)])
 
 
 @dataclass(frozen=True)
@@ -324,7 +317,7 @@ class Guidance:
         speed = float(np.linalg.norm(v))
         u = v / speed
         a_lim = _component_limit(u, self.params.acc_hor_mps2, self.params.acc_vert_mps2, self.params.acc_vert_mps2)
-        return Leg(t_s, p, u, Profile1D(0.0, [Phase(speed, 0.0, ramp_duration_s(speed, a_lim))]))
+        return Leg(t_s, p, u, Profile1D(0.0, [Segment(speed, 0.0, ramp_duration_s(speed, a_lim))]))
 
     def _turn_to(self, t_s: float, yaw_target_rad: float) -> None:
         yaw, rate, _ = self.yaw_state(t_s)
@@ -333,4 +326,4 @@ class Guidance:
         self._yaw_t0 = t_s
 
 
-__all__ = ["Phase", "Profile1D", "plan_move", "plan_cruise", "Leg", "Guidance", "wrap_pi", "ramp_duration_s"]
+__all__ = ["Segment", "Profile1D", "plan_move", "plan_cruise", "Leg", "Guidance", "wrap_pi", "ramp_duration_s"]

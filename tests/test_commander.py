@@ -15,12 +15,11 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.config import load_config
 from autopilot.guidance.geo import GeoOrigin, ned_to_geodetic
-from autopilot.vehicle.battery import BatteryState
-from autopilot.vehicle.commander import (ACCEPTED, DENIED, TEMPORARILY_REJECTED, Commander, CommanderInputs,
-                                         Output, VehicleEstimate)
+from autopilot.vehicle.commander import ACCEPTED, DENIED, TEMPORARILY_REJECTED, Commander
 from autopilot.vehicle.landed import LandedDetector
-from autopilot.vehicle.mission import MavCmd, MavFrame, MissionItem, MissionState
+from autopilot.vehicle.mission import MavCmd, MavFrame, Mission, MissionItem, MissionState
 from autopilot.vehicle.modes import FlightMode
+from autopilot.vehicle.types import CommanderInputs, Output, VehicleEstimate
 
 G = 9.81
 DT = 0.01
@@ -65,7 +64,8 @@ class Flight:
         self.config = load_config(overrides=overrides or {})
         self.cmd = Commander(self.config, ORIGIN)
         self.vehicle = SimpleVehicle()
-        self.inputs = CommanderInputs(gcs_link_alive=gcs, mission=mission)
+        self.inputs = CommanderInputs(gcs_link_alive=gcs)
+        self.cmd.mission.replace(Mission(tuple(mission)))
         self.t = 0.0
         self.log: list = []
         self.texts: list[str] = []
@@ -79,7 +79,7 @@ class Flight:
             est = self.frozen_estimate or self.vehicle.estimate()
             sp = self.cmd.update(self.t, est, self.inputs)
             self.texts += [e.text for e in sp.events]
-            self.reached += [(self.t, s) for s in sp.mission.reached]
+            self.reached += [(self.t, s) for s in self.cmd.mission.drain_reached()]
             self.log.append((self.t, sp, self.vehicle.p.copy()))
             self.vehicle.step(sp)
             self.t += DT
@@ -142,12 +142,11 @@ def test_arming_checks_and_force():
     cmd = Commander(load_config(), ORIGIN)
     falling = VehicleEstimate(np.array([0.0, 0.0, -20.0]), np.array([0.0, 0.0, 4.0]), 0.0)
     sp = cmd.update(0.0, falling, CommanderInputs())
-    assert not sp.prearm_ok and cmd.arm() == DENIED
+    assert cmd.prearm_failure() == "not landed" and cmd.arm() == DENIED
     assert "Arming denied: not landed" in [e.text for e in cmd.update(0.01, falling, CommanderInputs()).events]
 
     cmd = Commander(load_config(), ORIGIN)
-    low = BatteryState(14.0, 0.5, 0.10, 4500.0, 7.0, 4)
-    cmd.update(0.0, est, CommanderInputs(battery=low))
+    cmd.update(0.0, est, CommanderInputs(battery_remaining=0.10))
     assert cmd.prearm_failure() == "battery low" and cmd.arm() == DENIED and cmd.arm(force=True) == ACCEPTED
 
 
@@ -210,10 +209,10 @@ def test_mission_of_waypoints_runs_in_order_with_hold_times_and_ends_in_hold():
                        waypoint(0.0, 0.0, 6.0))
     f = Flight(mission=mission)
     sp = f.log[-1][1]
-    assert sp.mission.state is MissionState.NOT_STARTED and sp.mission.total == 6
+    assert f.cmd.mission.state is MissionState.NOT_STARTED and len(f.cmd.mission) == 6
     assert f.cmd.arm() == ACCEPTED
     assert f.cmd.mission_start(0) == ACCEPTED  # as MAVSDK/QGC: no takeoff item, the commander climbs first
-    f.run(150.0, until=lambda sp: sp.mission.state is MissionState.COMPLETE)
+    f.run(150.0, until=lambda sp: f.cmd.mission.state is MissionState.COMPLETE)
     f.run(1.0)
     assert [s for _, s in f.reached] == [0, 1, 2, 3, 4, 5]
     times = dict((s, t) for t, s in f.reached)  # reached once complete (after its hold), as PX4
@@ -251,7 +250,7 @@ def test_mission_with_takeoff_and_land_items_lands_and_disarms():
     assert f.cmd.set_mode(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4) == ACCEPTED  # MAVSDK start_mission
     f.run(120.0, until=lambda sp: not sp.armed)
     assert [s for _, s in f.reached] == [0, 1, 2]
-    assert not f.cmd.armed and f.cmd.mission_state is MissionState.COMPLETE
+    assert not f.cmd.armed and f.cmd.mission.state is MissionState.COMPLETE
     assert f.vehicle.p == pytest.approx([15.0, 10.0, 0.0], abs=0.1)
     assert f.states() == [ON_GROUND, TAKEOFF, IN_AIR, LANDING, ON_GROUND]
     touchdown = next(t for t, sp, _ in f.log if sp.output is Output.IDLE and t > 5.0)
@@ -268,21 +267,21 @@ def test_mission_control_pause_resume_set_current_and_errors():
     f.cmd.mission_start(0)
     f.run(8.0)
     assert f.cmd.set_mode(1, 4, 3) == ACCEPTED  # Hold: pauses, brakes
-    assert f.cmd.mission_state is MissionState.PAUSED
+    assert f.cmd.mission.state is MissionState.PAUSED
     f.run(5.0)
     held = f.vehicle.p.copy()
     f.run(3.0)
     assert f.vehicle.p == pytest.approx(held, abs=0.05)
     assert f.cmd.set_mission_current(2) == ACCEPTED and f.cmd.set_mission_current(3) == DENIED
     assert f.cmd.set_mode(1, 4, 4) == ACCEPTED  # resume: at item 2 now
-    f.run(60.0, until=lambda sp: sp.mission.state is MissionState.COMPLETE)
+    f.run(60.0, until=lambda sp: f.cmd.mission.state is MissionState.COMPLETE)
     assert [s for _, s in f.reached] == [2]
     assert_smooth(f)
     # an uploaded replacement restarts at item 0; a cleared mission stops Mission mode
-    f.inputs.mission = numbered(waypoint(5.0, 5.0, 5.0))
+    f.cmd.mission.replace(Mission(numbered(waypoint(5.0, 5.0, 5.0))))
     f.run(0.1)
-    assert f.cmd.mission_state is MissionState.NOT_STARTED and f.cmd.mission_current == 0
-    f.inputs.mission = ()
+    assert f.cmd.mission.state is MissionState.NOT_STARTED and f.cmd.mission.current == 0
+    f.cmd.mission.replace(Mission())
     f.run(0.1)
     assert f.cmd.request_mode(FlightMode.MISSION) == DENIED
 
@@ -443,7 +442,7 @@ def test_battery_warnings_and_critical_return():
     f.cmd.reposition(*ned_to_geodetic(ORIGIN, [20.0, 0.0, -5.0]))
     f.run(15.0)
     for remaining in (0.5, 0.2, 0.14, 0.12, 0.06, 0.05):
-        f.inputs.battery = BatteryState(14.5, 17.0, remaining, 5000 * (1 - remaining), 250.0, 4)
+        f.inputs.battery_remaining = remaining
         f.run(0.5)
     assert [t for t in f.texts if "battery" in t.lower()] == ["Low battery: 14% remaining",
                                                              "Failsafe: battery critical 6%, returning"]

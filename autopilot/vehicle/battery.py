@@ -12,10 +12,9 @@ hover (Ω ≈ 601 rad/s, 2 kg) that is ≈ 261 W, ≈ 16 A from 4S: a 5000 mAh p
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
-
-import numpy as np
 
 from autopilot.config import BatteryParams
 
@@ -26,7 +25,10 @@ CELL_OCV_V = (3.30, 3.55, 3.65, 3.72, 3.79, 3.87, 4.00, 4.20)
 
 def cell_open_circuit_v(state_of_charge: float) -> float:
     """Open-circuit cell voltage (V) at a state of charge in [0, 1] (piecewise linear, increasing)."""
-    return float(np.interp(min(max(state_of_charge, 0.0), 1.0), CELL_OCV_SOC, CELL_OCV_V))
+    soc = min(max(state_of_charge, 0.0), 1.0)
+    i = min(max(bisect.bisect_right(CELL_OCV_SOC, soc), 1), len(CELL_OCV_SOC) - 1)
+    s0, s1, v0, v1 = CELL_OCV_SOC[i - 1], CELL_OCV_SOC[i], CELL_OCV_V[i - 1], CELL_OCV_V[i]
+    return v0 + (v1 - v0) * (soc - s0) / (s1 - s0)
 
 
 @dataclass(frozen=True)
@@ -61,17 +63,24 @@ class Battery:
 
     def rotor_power_w(self, motor_speeds_rad_s) -> float:
         """Mechanical power the rotors absorb, Σ C_τ |Ω_i|³ (W)."""
-        w = np.abs(np.asarray(motor_speeds_rad_s, dtype=float))
-        w = np.where(np.isfinite(w), w, 0.0)
-        return float(self.moment_coeff * np.sum(w ** 3))
+        total = 0.0
+        for w in motor_speeds_rad_s:
+            w = abs(float(w))
+            if w < math.inf:  # NaN and inf spin nothing
+                total += w * w * w
+        return self.moment_coeff * total
 
     def update(self, dt_s: float, motor_speeds_rad_s) -> BatteryState:
         """Drain for ``dt_s`` seconds at these motor speeds; returns the new state."""
+        return self.drain(dt_s, self.rotor_power_w(motor_speeds_rad_s))
+
+    def drain(self, dt_s: float, rotor_power_w: float) -> BatteryState:
+        """Drain for ``dt_s`` seconds at this mean rotor power (W); returns the new state."""
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ValueError(f"dt_s: must be a finite duration >= 0 (got {dt_s!r})")
         p = self.params
         v_oc = p.cells * cell_open_circuit_v(self.remaining)
-        power = self.rotor_power_w(motor_speeds_rad_s) / p.efficiency + p.avionics_current_a * v_oc
+        power = rotor_power_w / p.efficiency + p.avionics_current_a * v_oc
         current = self._current_a(v_oc, power)
         self.used_mah = min(self.used_mah + current * dt_s / 3.6, p.capacity_mah * (1.0 - p.min_remaining))
         self.state = self._state(v_oc, current, power)

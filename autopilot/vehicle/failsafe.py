@@ -43,18 +43,27 @@ class FailsafeEvent:
     text: str  # STATUSTEXT, ≤ 50 characters
 
 
+_NO_EVENTS: list = []  # (never appended to)
+
+
 class FailsafeMonitor:
     def __init__(self, params: FailsafeParams):
         self.params = params
         self.gcs_seen = False
         self.gcs_lost = False
         self.sensors_lost = False
+        self.control_lost = False  # the controller gave no finite command for failsafe.sensor_timeout_s
         self.battery_level = 0  # 0 ok, 1 low, 2 critical
-        self._pending = {"gcs": False, "sensors": False}  # a loss whose action waits for armed/flying
+        self._pending = {"gcs": False, "sensors": False, "control": False}  # actions waiting for armed/flying
 
     def update(self, *, gcs_link_alive: bool, sensors_alive: bool, battery_remaining: float, armed: bool,
-               in_air: bool) -> list[FailsafeEvent]:
+               in_air: bool, control_alive: bool = True) -> list[FailsafeEvent]:
         """Events of this tick (usually none)."""
+        if (sensors_alive and control_alive and not (self.sensors_lost or self.control_lost)
+                and gcs_link_alive is self.gcs_seen and not self.gcs_lost
+                and battery_remaining > self.params.battery_low and self.battery_level == 0):
+            self._pending["sensors"] = self._pending["control"] = False
+            return _NO_EVENTS  # the usual tick: nothing lost, nothing to announce
         events: list[FailsafeEvent] = []
         flying = armed and in_air
         # GCS link
@@ -73,22 +82,9 @@ class FailsafeMonitor:
             action = _CONFIGURED[self.params.gcs_loss_action]
             events.append(FailsafeEvent("gcs_lost", action, mavlink.MAV_SEVERITY_CRITICAL,
                                         f"Failsafe: GCS link lost{_VERB[action]}"))
-        # sensor stream
-        if sensors_alive:
-            if self.sensors_lost:
-                events.append(FailsafeEvent("sensors_regained", FailsafeAction.NONE, mavlink.MAV_SEVERITY_INFO,
-                                            "Sensor data regained"))
-            self.sensors_lost, self._pending["sensors"] = False, False
-        elif not self.sensors_lost:
-            self.sensors_lost, self._pending["sensors"] = True, True
-            if not armed:
-                events.append(FailsafeEvent("sensors_lost", FailsafeAction.NONE, mavlink.MAV_SEVERITY_WARNING,
-                                            "Sensor data lost"))
-        if self._pending["sensors"] and armed:
-            self._pending["sensors"] = False
-            action = FailsafeAction.DESCEND if in_air else FailsafeAction.DISARM
-            events.append(FailsafeEvent("sensors_lost", action, mavlink.MAV_SEVERITY_CRITICAL,
-                                        f"Failsafe: sensor data lost{_VERB[action]}"))
+        # sensor stream and controller: without either the closed loop cannot fly
+        events += self._stream("sensors", "sensor data", sensors_alive, armed, in_air)
+        events += self._stream("control", "control output", control_alive, armed, in_air)
         # battery (the remaining charge only falls, so each level is announced once)
         p = self.params
         pct = round(100.0 * battery_remaining)
@@ -101,6 +97,33 @@ class FailsafeMonitor:
             action = _CONFIGURED[p.battery_action] if flying else FailsafeAction.NONE
             events.append(FailsafeEvent("battery_critical", action, mavlink.MAV_SEVERITY_CRITICAL,
                                         f"Failsafe: battery critical {pct}%{_VERB[action]}"))
+        return events
+
+    def _stream(self, kind: str, what: str, alive: bool, armed: bool, in_air: bool) -> list[FailsafeEvent]:
+        """Loss/regain of a stream the closed loop needs (sensor data, controller output): lost in the air →
+        DESCEND (open loop), on the ground → DISARM; each loss announced once, its action taken once armed."""
+        lost = getattr(self, kind + "_lost")
+        if alive and not lost:  # the usual tick
+            self._pending[kind] = False
+            return []
+        events: list[FailsafeEvent] = []
+        if alive:
+            if lost:
+                events.append(FailsafeEvent(f"{kind}_regained", FailsafeAction.NONE, mavlink.MAV_SEVERITY_INFO,
+                                            f"{what.capitalize()} regained"))
+            setattr(self, f"{kind}_lost", False)
+            self._pending[kind] = False
+        elif not lost:
+            setattr(self, f"{kind}_lost", True)
+            self._pending[kind] = True
+            if not armed:
+                events.append(FailsafeEvent(f"{kind}_lost", FailsafeAction.NONE, mavlink.MAV_SEVERITY_WARNING,
+                                            f"{what.capitalize()} lost"))
+        if self._pending[kind] and armed:
+            self._pending[kind] = False
+            action = FailsafeAction.DESCEND if in_air else FailsafeAction.DISARM
+            events.append(FailsafeEvent(f"{kind}_lost", action, mavlink.MAV_SEVERITY_CRITICAL,
+                                        f"Failsafe: {what} lost{_VERB[action]}"))
         return events
 
 

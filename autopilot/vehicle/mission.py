@@ -228,5 +228,88 @@ def _renumbered(items: Iterable[MissionItem]):
         yield it if it.seq == i else replace(it, seq=i)
 
 
-__all__ = ["MavCmd", "MavFrame", "MissionResult", "MissionState", "MissionItem", "Mission", "validate_item",
+class MissionExecutor:
+    """The one owner of the vehicle's mission: the accepted plan and how far it has been flown.
+
+    The MAVLink mission service hands it validated missions (:meth:`replace`) and reads it back for downloads
+    and MISSION_CURRENT; the Mission mode (:mod:`autopilot.vehicle.navigator.mission`) flies it, advancing
+    :attr:`current` and queueing MISSION_ITEM_REACHED seqs in :attr:`reached`. :attr:`version` counts
+    replacements, so a flying Mission mode sees a new upload at its next tick.
+    """
+
+    def __init__(self, mission: Mission | None = None):
+        self.mission = mission or Mission()
+        self.version = 0
+        self.current = 0  # index (= seq) of the item being flown or to fly next
+        self.last = -1  # last index to fly (MISSION_START's last_item); -1: to the end
+        self.state = MissionState.NOT_STARTED if self.mission else MissionState.NO_MISSION
+        self.reached: list[int] = []
+
+    def __len__(self) -> int:
+        return len(self.mission)
+
+    @property
+    def items(self) -> tuple[MissionItem, ...]:
+        return self.mission.items
+
+    def replace(self, mission: Mission) -> None:
+        """An accepted upload (or a clear): fly it from item 0; the old one is gone."""
+        self.mission = mission
+        self.version += 1
+        self.rewind()
+
+    def rewind(self) -> None:
+        """Back to item 0, not started (a new mission, or a new vehicle after a physics reset)."""
+        self.current, self.last = 0, -1
+        self.state = MissionState.NOT_STARTED if self.mission else MissionState.NO_MISSION
+        self.reached.clear()
+
+    def last_index(self) -> int:
+        n = len(self.mission)
+        return self.last if 0 <= self.last < n else n - 1
+
+    def set_current(self, seq) -> bool:
+        """Continue at ``seq`` (DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT); False if there is no such item."""
+        index = whole_number(seq)
+        if index is None or not 0 <= index < len(self.mission):
+            return False
+        self.current = index
+        if self.state is MissionState.COMPLETE:
+            self.state = MissionState.NOT_STARTED
+        return True
+
+    def select(self, first, last) -> bool:
+        """MISSION_START(first, last): fly items first..last (last < first or out of range: to the end)."""
+        n = len(self.mission)
+        first_i, last_i = whole_number(first), whole_number(last)
+        if n == 0 or first_i is None or not 0 <= first_i < n:
+            return False
+        self.current = first_i
+        self.last = last_i if last_i is not None and first_i <= last_i < n else -1
+        return True
+
+    def pause(self) -> None:
+        if self.state is MissionState.ACTIVE:
+            self.state = MissionState.PAUSED
+
+    def item_reached(self, index: int) -> None:
+        self.reached.append(self.mission.items[index].seq)
+        del self.reached[:-64]  # bounded between two drains
+
+    def drain_reached(self) -> list[int]:
+        out, self.reached = self.reached, []
+        return out
+
+
+def whole_number(value) -> int | None:
+    """A whole number given as a float (MAVLink command parameters), or None."""
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return None
+    return int(f) if math.isfinite(f) and f == int(f) else None
+
+
+__all__ = ["MavCmd", "MavFrame", "MissionResult", "MissionState", "MissionItem", "Mission", "MissionExecutor", "whole_number",
+           "validate_item",
            "validate_mission", "SUPPORTED_COMMANDS", "SUPPORTED_FRAMES", "GLOBAL_FRAMES", "RELATIVE_FRAMES"]

@@ -45,7 +45,9 @@ class FlightMode(enum.Enum):
     """The commander's modes: value = (PX4 main mode, sub mode, PX4 name, MAVSDK FlightMode name, tag).
 
     DESCEND is the open-loop descent of the sensor-loss failsafe; like PX4's Descend nav state it is reported
-    as AUTO.LAND (so it cannot be requested by a code of its own).
+    as AUTO.LAND (so it cannot be requested by a code of its own). OFFBOARD flies references from a source
+    outside the navigator: a scripted scenario (``autopilot --scenario paper``), as PX4 flies an offboard
+    computer's setpoints.
     """
 
     HOLD = (Px4MainMode.AUTO, Px4AutoSubMode.LOITER, "AUTO.LOITER", "Hold", "hold")
@@ -54,6 +56,7 @@ class FlightMode(enum.Enum):
     RETURN = (Px4MainMode.AUTO, Px4AutoSubMode.RTL, "AUTO.RTL", "ReturnToLaunch", "return")
     LAND = (Px4MainMode.AUTO, Px4AutoSubMode.LAND, "AUTO.LAND", "Land", "land")
     DESCEND = (Px4MainMode.AUTO, Px4AutoSubMode.LAND, "AUTO.LAND", "Land", "descend")
+    OFFBOARD = (Px4MainMode.OFFBOARD, 0, "OFFBOARD", "Offboard", "offboard")
 
     @property
     def main_mode(self) -> int:

@@ -1,22 +1,24 @@
-"""The vehicle: the glue between the commander, the controller, the motors and the battery (pure, no clock).
+"""The vehicle: the one tick every flight runs — scripted, ground-station or in-process (pure, no clock).
 
 Once per control tick :meth:`Vehicle.tick` takes the time and the measurement (None when the sample was
 rejected or the stream is gone) and returns the four motor speeds:
 
-1. the estimate handed to the commander is the observers' z1/z2 of the last controller step (the measurement
-   itself before the first step);
-2. :meth:`Commander.update` gives the :class:`Setpoint`;
-3. the Setpoint's output is applied (docs/commander.md, "What the app does with a Setpoint"):
+1. a measurement that is not finite counts as rejected; the estimate handed to the commander is the
+   observers' z1/z2 of the last controller step (the measurement itself before the first step, or after a gap);
+2. :meth:`Commander.update` gives the :class:`Setpoint` (the active flight mode's reference and output);
+3. the Setpoint's output is applied (docs/commander.md, "What the vehicle does with a Setpoint"):
    OFF → motors stopped, IDLE → motors at ``vehicle.idle_speed_fraction`` of Ω_max, CLOSED_LOOP → the controller
    flies ``reference``, OPEN_LOOP → level (zero torque) at ``open_loop_thrust_n``. While OFF or IDLE the
    controller still runs on the measurement with its output discarded ("observe"), so the estimate stays live on
-   the ground; on every entry into CLOSED_LOOP it is reset and its observers start from the estimate
-   (z1, z2 of the last step, z3 = 0), never from the configured initial state;
-4. the battery is drained by the motor speeds actually sent (in :meth:`after_tick`).
+   the ground; on every entry into CLOSED_LOOP its observers start from the estimate (z1, z2 of the last step,
+   z3 = 0) — or, when the mode asks for it (a scripted scenario), the controller restarts from its configured
+   initial state, as in the paper;
+4. a controller that fails (an exception or a non-finite command) never reaches the motors: the last command
+   is held, and a fault lasting ``failsafe.sensor_timeout_s`` is a control loss (the failsafe descends open loop).
 
-:meth:`after_tick` is the work that may wait until the reply has gone out: the battery, live parameter changes
-(the controller is rebuilt with the new gains and its dynamic state carried over) and the felt-wind estimate.
-:meth:`snapshot` is what telemetry reads.
+:meth:`after_tick` is the work that may wait until the reply has gone out: the battery (drained by the motor
+speeds actually sent), live parameter changes (the controller rebuilt with the new gains, its dynamic state
+carried over through its own export/import API) and the wind estimate. :meth:`snapshot` is what telemetry reads.
 """
 
 from __future__ import annotations
@@ -24,31 +26,37 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable
+from typing import Any, Callable
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.config import AutopilotConfig
 from autopilot.control.allocation import Allocator
+from autopilot.control.state import StateMismatch
 from autopilot.control.types import Command, ControllerDiagnostics, Measurement
 from autopilot.guidance.geo import EARTH_RADIUS_M, GeoOrigin
-from autopilot.telemetry.schema import estimate_wind_ned
 from autopilot.vehicle.battery import Battery, BatteryState
-from autopilot.vehicle.commander import (Commander, CommanderInputs, MissionProgress, Output, Setpoint, StatusEvent,
-                                         VehicleEstimate)
-from autopilot.vehicle.mission import MissionItem
+from autopilot.vehicle.commander import Commander
+from autopilot.vehicle.mission import MissionExecutor
 from autopilot.vehicle.modes import FlightMode
+from autopilot.vehicle.types import CommanderInputs, MissionProgress, Output, Setpoint, StatusEvent, VehicleEstimate
+from autopilot.vehicle.wind import WindEstimator
 
 #: Config sections whose change rebuilds the controller (everything else is the commander's or the battery's).
 CONTROLLER_SECTIONS = ("fxteso", "asmc", "neso", "vehicle")
 #: A tick gap longer than this many control periods (no measurement) re-starts the estimate from the measurement.
 REACQUIRE_PERIODS = 2
-#: Time constant (s) of the low-pass on the drag acceleration before the eq 22 inversion (WIND_COV: "1 Hz").
-WIND_TAU_S = 1.0
 #: Events (STATUSTEXT, MISSION_ITEM_REACHED) kept for the ground side between two drains, at most.
 MAX_QUEUED_EVENTS = 64
-#: Time constant (s) of the slow mean the wind variability (1-STD) is measured against.
-WIND_VAR_TAU_S = 10.0
+#: The battery steps at this period (s) with the motor speeds of that tick (its dynamics take minutes).
+BATTERY_PERIOD_S = 0.1
+_ZEROS3 = (0.0, 0.0, 0.0)
+_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)
+_NAN6 = (math.nan,) * 6
+_CLOSED_LOOP = Output.CLOSED_LOOP  # (a module global is cheaper than an Enum lookup, every tick)
+#: the diagnostics of a tick without a controller step (logged as NaN)
+NO_DIAGNOSTICS = ControllerDiagnostics(_NAN6, _NAN6, _NAN6, _NAN6, _NAN6, _NAN6, math.nan, math.nan)
 
 
 # ---------------------------------------------------------------------------------------------- GPS, origin
@@ -105,115 +113,8 @@ class OriginEstimator:
         return self.origin
 
 
-# ---------------------------------------------------------------------------------------------- felt wind
-def drag_acceleration_ned(diagnostics: ControllerDiagnostics, nominal_mass_kg: float, hover_mass_kg: float,
-                          gravity_mps2: float) -> np.ndarray:
-    """The part of the observers' translational disturbance z3 that is aerodynamic drag, D/m (m/s², NED).
-
-    With the thrust vector F (NED) the true dynamics are ä = g e3 + F/m + D/m, the observers' nominal model
-    ä = b̂u + z3 with b̂u = g e3 + F/m_u (eqs 19–21 with m_u), so z3 = (1/m − 1/m_u) F + D/m. F/m_u = b̂u − g e3
-    (``diagnostics.nominal_input``), hence D/m = z3 + (1 − m_u/m)(b̂u − g e3). The true mass m is taken from the
-    hover thrust the commander learns (m ≈ T_hover/g): this removes the nominal-mass error (m = 2 kg flown with
-    m_u = 1.75 kg reads as a 6 m/s downdraft otherwise); a steady vertical wind cannot be told from a mass
-    error in hover and is trimmed out with it.
-    """
-    z3 = np.asarray(diagnostics.z3, dtype=float)[:3]
-    bu = np.asarray(diagnostics.nominal_input, dtype=float)[:3] - (0.0, 0.0, gravity_mps2)
-    return z3 + (1.0 - nominal_mass_kg / hover_mass_kg) * bu
-
-
-def invert_drag(drag_acc_mps2, velocity_ned_mps, mass_kg: float, drag_coeff, drag_area_m2,
-                air_density_kgm3: float) -> np.ndarray:
-    """Wind (m/s NED) from D = m·drag_acc by eq 22 per axis, D = −½ρBA(ḋ − v_w)|ḋ − v_w|:
-    v_w = ḋ + sign(D)·√(2|D|/(ρBA))."""
-    return estimate_wind_ned(drag_acc_mps2, velocity_ned_mps, mass_kg=mass_kg, drag_coeff=drag_coeff,
-                             drag_area_m2=drag_area_m2, air_density_kgm3=air_density_kgm3)
-
-
-class WindFilter:
-    """Felt wind for WIND_COV: drag acceleration low-passed (τ = 1 s), then eq 22 inverted; variability is the
-    1-STD of that estimate about its 10 s mean (horizontal: of the horizontal components, vertical: of z)."""
-
-    def __init__(self) -> None:
-        self.reset()
-
-    def reset(self) -> None:
-        self._acc: np.ndarray | None = None
-        self._vel = np.zeros(3)
-        self.wind_ned_mps: np.ndarray | None = None
-        self._mean: np.ndarray | None = None
-        self._var = np.zeros(3)
-
-    def update(self, dt_s: float, drag_acc_mps2: np.ndarray, velocity_ned_mps: np.ndarray, vehicle) -> None:
-        if not (np.all(np.isfinite(drag_acc_mps2)) and np.all(np.isfinite(velocity_ned_mps)) and dt_s > 0.0):
-            return
-        if self._acc is None:
-            self._acc, self._vel = drag_acc_mps2.copy(), velocity_ned_mps.copy()
-        else:
-            k = min(1.0, dt_s / WIND_TAU_S)
-            self._acc += k * (drag_acc_mps2 - self._acc)
-            self._vel += k * (velocity_ned_mps - self._vel)
-        w = invert_drag(self._acc, self._vel, vehicle.mass_kg_hover, vehicle.drag_coeff, vehicle.drag_area_m2,
-                        vehicle.air_density_kgm3)
-        self.wind_ned_mps = w
-        if self._mean is None:
-            self._mean = w.copy()
-        else:
-            k = min(1.0, dt_s / WIND_VAR_TAU_S)
-            self._mean += k * (w - self._mean)
-            self._var += k * ((w - self._mean) ** 2 - self._var)
-
-    @property
-    def std_horizontal_mps(self) -> float:
-        return float(math.sqrt(self._var[0] + self._var[1]))
-
-    @property
-    def std_vertical_mps(self) -> float:
-        return float(math.sqrt(self._var[2]))
-
-
-@dataclass(frozen=True)
-class _DragModel:
-    mass_kg_hover: float
-    drag_coeff: tuple
-    drag_area_m2: tuple
-    air_density_kgm3: float
-
-
-# ---------------------------------------------------------------------------------------------- live gains
-def transfer_controller_state(old: Any, new: Any) -> bool:
-    """Carry the dynamic state of ``old`` (observer states, adaptive gains, super-twisting integrals, command
-    filters, desired attitude, clock) into ``new``, the same controller built with other gains, so that a live
-    parameter change neither restarts the estimate nor steps the command. False (nothing copied that matters)
-    if the two are not built alike; the caller then starts ``new`` at the next reset."""
-    try:
-        if type(old) is not type(new) or len(old.observers) != len(new.observers):
-            return False
-        old_ch = old.position.channels + old.attitude.channels
-        new_ch = new.position.channels + new.attitude.channels
-        if any(type(a) is not type(b) or type(a.law) is not type(b.law) for a, b in zip(old_ch, new_ch)):
-            return False
-        for a, b in zip(old.observers, new.observers):
-            b.z1, b.z2, b.z3, b._y_prev = a.z1, a.z2, a.z3, a._y_prev
-        for a, b in zip(old_ch, new_ch):
-            b.sigma = a.sigma
-            for name in ("k1", "zeta1"):  # the adaptive gain of eq 47 / eq 84
-                if hasattr(a.law, name):
-                    getattr(b.law, name).value = max(getattr(a.law, name).value, getattr(b.law, name).k_min)
-            if hasattr(a.law, "integral"):
-                b.law.integral = a.law.integral
-        for a, b in zip(old.attitude.filters, new.attitude.filters):
-            b.r, b.r_dot, b._u_prev = a.r, a.r_dot, a._u_prev
-        new.position.roll_d, new.position.pitch_d = old.position.roll_d, old.position.pitch_d
-        new.attitude.reference = old.attitude.reference
-        new._t_prev, new._yaw_unwrapped, new._bu = old._t_prev, old._yaw_unwrapped, old._bu
-        return True
-    except AttributeError:
-        return False
-
-
 def _start_observers(controller: Any, z1, z2) -> None:
-    """Reset ``controller`` with its observers starting at (z1, z2, 0) per channel (not the configured x0)."""
+    """Reset ``controller`` with its six observers at (z1, z2, z3 = 0) (x, y, z, roll, pitch, yaw)."""
     controller.reset()
     for obs, a, b in zip(controller.observers, z1, z2):
         obs.reset((float(a), float(b), 0.0))
@@ -224,10 +125,11 @@ def _start_observers(controller: Any, z1, z2) -> None:
 class VehicleStep:
     """What one tick sends to the motors."""
 
-    motor_speeds_rad_s: np.ndarray  # (4,) eq 13 numbering
+    motor_speeds_rad_s: tuple[float, float, float, float]  # eq 13 numbering
     armed: bool
     setpoint: Setpoint | None
-    command: Command | None = None  # the controller's step this tick (flying, or observing on the ground)
+    command: Command | None = None  # what was sent this tick (the controller's step, or the open-loop/idle wrench)
+    valid: bool = False  # the tick's measurement was accepted
 
 
 @dataclass
@@ -258,7 +160,7 @@ class VehicleSnapshot:
     home_ned_m: np.ndarray | None
     home_geodetic: tuple[float, float, float] | None
     gps: GpsFix | None
-    wind_ned_mps: np.ndarray | None
+    wind_ned_mps: np.ndarray | None  # the wind estimate; None when there is none (not flying)
     wind_std_horizontal_mps: float
     wind_std_vertical_mps: float
     mission: MissionProgress
@@ -266,10 +168,14 @@ class VehicleSnapshot:
 
 
 class Vehicle:
-    """``tick(t_s, measurement, gcs_link_alive=…) -> VehicleStep``; commands go to :attr:`commander`."""
+    """``tick(t_s, measurement, gcs_link_alive=…) -> VehicleStep``; commands go to :attr:`commander`.
+
+    ``mission`` is the mission executor the vehicle flies (it outlives a vehicle rebuilt after a physics reset).
+    """
 
     def __init__(self, config: AutopilotConfig, controller: Any = None,
-                 controller_factory: Callable[[str, AutopilotConfig], Any] | None = None):
+                 controller_factory: Callable[[str, AutopilotConfig], Any] | None = None,
+                 mission: MissionExecutor | None = None):
         if controller_factory is None:
             from autopilot.control.controllers import make_controller
 
@@ -277,11 +183,11 @@ class Vehicle:
         self.config = config
         self._factory = controller_factory
         self.controller = controller if controller is not None else controller_factory(config.controller.name, config)
-        self.commander = Commander(config)
+        self.commander = Commander(config, mission=mission)
         self.battery = Battery(config.battery, config.vehicle.moment_coeff)
         self.allocator = Allocator(config.vehicle)
         self.origin_estimator = OriginEstimator()
-        self.wind = WindFilter()
+        self.wind = WindEstimator(config.vehicle)
         self.period_s = 1.0 / config.controller.rate_hz
         self.ticks = 0
         self.controller_errors = 0
@@ -289,16 +195,18 @@ class Vehicle:
         self.t_s: float | None = None  # vehicle time of the last tick
         self._offset_s = 0.0  # vehicle time − sensor time (grows when the plant pauses and the clock went on)
         self._last_valid_t: float | None = None
+        self._fault_since: float | None = None  # the controller has failed since (None: it works)
         self._meas: Measurement | None = None
         self._diag: ControllerDiagnostics | None = None
         self._est: VehicleEstimate | None = None
         self._last_output = Output.OFF
         self._closed_cmd: Command | None = None  # last closed-loop command (held over a rejected sample)
-        self._motors = np.zeros(4)
+        self._motors = _MOTORS_OFF
         self._thrust_n = 0.0
         self._setpoint: Setpoint | None = None
         self._command: Command | None = None
         self._pending: AutopilotConfig | None = None
+        self._inputs = CommanderInputs()
         self._wind_dt = 0.0
         self._battery_dt = 0.0
         self.gps: GpsFix | None = None
@@ -307,7 +215,10 @@ class Vehicle:
 
     # ------------------------------------------------------------------------------------------ inputs
     def on_gps(self, fix: GpsFix) -> None:
-        """A GPS solution: kept for telemetry; the first fixes place the geodetic origin of the NED frame."""
+        """A GPS solution: kept for telemetry (stamped with the vehicle's time of arrival); the first fixes place
+        the geodetic origin of the NED frame."""
+        if self.t_s is not None:
+            fix = dataclasses.replace(fix, t_s=self.t_s)
         self.gps = fix
         if self.commander.origin is None and self._est is not None:
             origin = self.origin_estimator.add(fix, self._est.position_ned_m)
@@ -321,56 +232,65 @@ class Vehicle:
         self._pending = dataclasses.replace(config, controller=self.config.controller, vehicle=keep_omega)
 
     # ------------------------------------------------------------------------------------------ the tick
-    def tick(self, t_s: float, measurement: Measurement | None, *, gcs_link_alive: bool,
-             sensor_stream_alive: bool = True, mission: Iterable[MissionItem] = ()) -> VehicleStep:
+    def tick(self, t_s: float, measurement: Measurement | None, *, gcs_link_alive: bool = False,
+             sensor_stream_alive: bool = True) -> VehicleStep:
         """One control tick at sensor time ``t_s``. ``measurement`` None: rejected or missing this tick.
         ``sensor_stream_alive``: the caller's wall-clock view of the stream (False once it stopped)."""
         t = t_s + self._offset_s
         if self.t_s is not None and t <= self.t_s:  # the plant paused while our clock went on: stay monotonic
             self._offset_s += self.t_s - t + self.period_s
             t = self.t_s + self.period_s
-        return self._tick(t, measurement, gcs_link_alive, sensor_stream_alive, mission)
+        if measurement is not None and not math.isfinite(sum(measurement.position_ned_m) + sum(measurement.euler_rad)):
+            if not all(map(math.isfinite, (*measurement.position_ned_m, *measurement.euler_rad))):
+                measurement = None  # a non-finite sample is never flown
+        return self._tick(t, measurement, gcs_link_alive, sensor_stream_alive)
 
-    def tick_without_sensors(self, elapsed_s: float, *, gcs_link_alive: bool,
-                             mission: Iterable[MissionItem] = ()) -> VehicleStep:
+    def tick_without_sensors(self, elapsed_s: float, *, gcs_link_alive: bool = False) -> VehicleStep:
         """Advance ``elapsed_s`` with no sensor stream at all (the plant is gone): the commander keeps running
         (failsafe, auto-disarm) on the caller's clock."""
         t = (self.t_s if self.t_s is not None else 0.0) + max(elapsed_s, 0.0)
-        return self._tick(t, None, gcs_link_alive, False, mission)
+        return self._tick(t, None, gcs_link_alive, False)
 
-    def _tick(self, t: float, meas: Measurement | None, gcs_link_alive: bool, stream_alive: bool,
-              mission) -> VehicleStep:
+    def _tick(self, t: float, meas: Measurement | None, gcs_link_alive: bool, stream_alive: bool) -> VehicleStep:
         dt = 0.0 if self.t_s is None else min(max(t - self.t_s, 0.0), 10.0 * self.period_s)
-        gap = self._last_valid_t is None or t - self._last_valid_t > REACQUIRE_PERIODS * self.period_s * 1.0001
         if meas is not None:
-            if gap and self._est is not None:  # back after a gap: the last z1/z2 are stale, take the measurement
-                self._est = VehicleEstimate(np.array(meas.position_ned_m, float),
-                                            np.array(self._est.velocity_ned_mps, float), float(meas.euler_rad[2]))
-                self._diag = None
-            elif self._est is None:
-                self._est = VehicleEstimate(np.array(meas.position_ned_m, float), np.zeros(3),
+            gap = self._last_valid_t is None or t - self._last_valid_t > REACQUIRE_PERIODS * self.period_s * 1.0001
+            if self._est is None:
+                self._est = VehicleEstimate(tuple(meas.position_ned_m), _ZEROS3, float(meas.euler_rad[2]))
+            elif gap:  # back after a gap: the last z1/z2 are stale, take the measurement
+                self._est = VehicleEstimate(tuple(meas.position_ned_m), self._est.velocity_ned_mps,
                                             float(meas.euler_rad[2]))
+                self._diag = None
             self._last_valid_t = t
             self._meas = meas
         self.t_s = t
         self.ticks += 1
         if self._est is None:  # nothing measured yet: nothing to fly
-            return VehicleStep(np.zeros(4), False, None)
+            return VehicleStep(_MOTORS_OFF, False, None)
         timeout = self.config.failsafe.sensor_timeout_s
-        sensors_alive = stream_alive and self._last_valid_t is not None and t - self._last_valid_t < timeout
-        sp = self.commander.update(t, self._est, CommanderInputs(
-            gcs_link_alive=gcs_link_alive, sensors_alive=sensors_alive, thrust_n=self._thrust_n,
-            battery=self.battery.state, mission=mission))
+        inputs = self._inputs
+        inputs.gcs_link_alive = gcs_link_alive
+        inputs.sensors_alive = stream_alive and t - self._last_valid_t < timeout
+        inputs.control_alive = self._fault_since is None or t - self._fault_since < timeout
+        inputs.thrust_n = self._thrust_n
+        inputs.battery_remaining = self.battery.state.remaining
+        sp = self.commander.update(t, self._est, inputs)
         self._command = None
-        motors = self._apply(t, sp, meas)
+        motors = self._apply(sp, meas)
         self._battery_dt += dt  # drained in after_tick, off the sensor→actuator path (by what was sent)
         self._motors = motors
         self._setpoint = sp
         self._wind_dt += dt
-        if sp.events or sp.mission.reached:
+        if sp.events:
             self._events = (self._events + sp.events)[-MAX_QUEUED_EVENTS:]
-            self._reached = (self._reached + sp.mission.reached)[-MAX_QUEUED_EVENTS:]
-        return VehicleStep(motors, sp.armed, sp, self._command)
+        mission = self.commander.mission
+        if mission.reached:
+            self._reached = (self._reached + mission.drain_reached())[-MAX_QUEUED_EVENTS:]
+        return VehicleStep(motors, sp.armed, sp, self._command, meas is not None)
+
+    @property
+    def has_events(self) -> bool:
+        return bool(self._events or self._reached)
 
     def drain_events(self) -> tuple[list[StatusEvent], list[int]]:
         """STATUSTEXT events and MISSION_ITEM_REACHED seqs of the ticks since the last drain (bounded)."""
@@ -378,74 +298,82 @@ class Vehicle:
         self._events, self._reached = [], []
         return events, reached
 
-    def _apply(self, t: float, sp: Setpoint, meas: Measurement | None) -> np.ndarray:
+    def _apply(self, sp: Setpoint, meas: Measurement | None) -> tuple:
         out, v = sp.output, self.config.vehicle
-        entering = out is Output.CLOSED_LOOP and self._last_output is not Output.CLOSED_LOOP
+        closed = out is _CLOSED_LOOP
+        entering = closed and self._last_output is not _CLOSED_LOOP
         self._last_output = out
-        if out is Output.OPEN_LOOP:
-            self._closed_cmd = None
-            self._thrust_n = sp.open_loop_thrust_n
-            return np.array(self.allocator.allocate(sp.open_loop_thrust_n, 0.0, 0.0, 0.0)[0])
-        if out is Output.CLOSED_LOOP:
+        t = self.t_s
+        if closed:
             if meas is None:  # a rejected sample: hold the last command (the sensor failsafe follows)
                 return self._motors if self._closed_cmd is not None else self._idle_motors()
             if entering:
-                est = self._est
-                z1 = (*est.position_ned_m, *meas.euler_rad[:2], est.yaw_rad)
-                z2 = (*est.velocity_ned_mps, 0.0, 0.0, 0.0)
-                _start_observers(self.controller, z1, z2)
+                if sp.observers_from_config:  # the paper's initial conditions (a scenario's option)
+                    self.controller.reset()
+                else:
+                    est = self._est
+                    _start_observers(self.controller, (*est.position_ned_m, *meas.euler_rad[:2], est.yaw_rad),
+                                     (*est.velocity_ned_mps, 0.0, 0.0, 0.0))
             cmd = self._step_controller(t, meas, sp)
-            if cmd is None:
-                return self._motors
+            if cmd is None:  # a controller fault: hold the last command (the control failsafe follows)
+                return self._motors if self._closed_cmd is not None else self._idle_motors()
             self._closed_cmd = cmd
-            self._thrust_n = float(cmd.thrust_n)
-            return np.asarray(cmd.motor_speeds_rad_s, dtype=float)
-        # OFF / IDLE: observe (the estimate stays live), output discarded
+            self._thrust_n = cmd.thrust_n
+            return cmd.motor_speeds_rad_s
         self._closed_cmd = None
-        if meas is not None:
-            self._step_controller(t, meas, sp)
-        if out is Output.IDLE:
-            motors = self._idle_motors()
-            self._thrust_n = float(v.thrust_coeff * np.sum(motors ** 2))
-            return motors
-        self._thrust_n = 0.0
-        return np.zeros(4)
+        if out is Output.OPEN_LOOP:
+            self._thrust_n = sp.open_loop_thrust_n
+            motors = self.allocator.allocate(sp.open_loop_thrust_n, 0.0, 0.0, 0.0)[0]
+        else:  # OFF / IDLE: observe (the estimate stays live), output discarded
+            if meas is not None:
+                self._step_controller(t, meas, sp)
+            if out is Output.IDLE:
+                motors = self._idle_motors()
+                self._thrust_n = float(v.thrust_coeff * sum(w * w for w in motors))
+            else:
+                motors, self._thrust_n = _MOTORS_OFF, 0.0
+        diag = self._command.diagnostics if self._command is not None else NO_DIAGNOSTICS
+        self._command = Command(tuple(motors), self._thrust_n, _ZEROS3, diag)  # what was sent, logged as such
+        return motors
 
-    def _idle_motors(self) -> np.ndarray:
+    def _idle_motors(self) -> tuple:
         v = self.config.vehicle
-        return np.full(4, v.idle_speed_fraction * v.omega_max_rad_s)
+        return (v.idle_speed_fraction * v.omega_max_rad_s,) * 4
 
     def _step_controller(self, t: float, meas: Measurement, sp: Setpoint) -> Command | None:
         try:
             cmd = self.controller.update(t, meas, sp.reference)
-            if not np.all(np.isfinite(cmd.motor_speeds_rad_s)):
-                raise ValueError("non-finite motor speeds")
-        except (ValueError, ArithmeticError):  # a controller fault never reaches the motors
+            if not math.isfinite(sum(cmd.motor_speeds_rad_s)):
+                raise ArithmeticError("non-finite motor speeds")
+        except Exception as exc:  # any controller fault: never to the motors, counted, announced once
             self.controller_errors += 1
+            if self._fault_since is None:
+                self._fault_since = t
+                self._events.append(StatusEvent(mavlink.MAV_SEVERITY_CRITICAL,
+                                                f"Controller fault: {type(exc).__name__}"[:50]))
             return None
+        self._fault_since = None
         self._command = cmd
         d = cmd.diagnostics
         self._diag = d
-        self._est = VehicleEstimate(np.array(d.z1[:3]), np.array(d.z2[:3]), float(d.z1[5]))
+        z1, z2 = d.z1, d.z2
+        self._est = VehicleEstimate((z1[0], z1[1], z1[2]), (z2[0], z2[1], z2[2]), z1[5])
         return cmd
 
     # ------------------------------------------------------------------------------------------ after the reply
     def after_tick(self) -> None:
-        """Off the sensor→actuator path: apply pending parameters, update the felt-wind estimate."""
-        if self._battery_dt > 0.0:
+        """Off the sensor→actuator path: drain the battery, apply pending parameters, update the wind estimate."""
+        if self._battery_dt >= BATTERY_PERIOD_S - 1e-9:  # the motors of this tick for the whole period
             self.battery.update(self._battery_dt, self._motors)
             self._battery_dt = 0.0
         if self._pending is not None:
             self._apply_config(self._pending)
             self._pending = None
         dt, self._wind_dt = self._wind_dt, 0.0
-        if self._last_output is Output.CLOSED_LOOP and self._diag is not None and self.commander.in_air:
-            v = self.config.vehicle
-            hover_mass = self.commander.hover_thrust_n / v.gravity_mps2
-            acc = drag_acceleration_ned(self._diag, v.mass_kg, hover_mass, v.gravity_mps2)
-            self.wind.update(dt, acc, self._est.velocity_ned_mps,
-                             _DragModel(hover_mass, v.drag_coeff, v.drag_area_m2, v.air_density_kgm3))
-        elif not self.commander.in_air:
+        in_air = self.commander.nav.in_air
+        if in_air and self._last_output is _CLOSED_LOOP and self._diag is not None:
+            self.wind.update(dt, self._diag, self._est.velocity_ned_mps, self.commander.hover.thrust_n)
+        elif self.wind.wind_ned_mps is not None or self.wind.pending:  # not flying closed loop: no estimate
             self.wind.reset()
 
     def _apply_config(self, config: AutopilotConfig) -> None:
@@ -455,11 +383,14 @@ class Vehicle:
         self.battery.params = config.battery
         if any(getattr(old, s) != getattr(config, s) for s in CONTROLLER_SECTIONS):
             new = self._factory(config.controller.name, config)
-            if not transfer_controller_state(self.controller, new):
-                self._last_output = Output.OFF  # not transferable: start fresh at the next tick
+            try:  # the controller's own API carries its dynamic state over: no restart, no step
+                new.import_state(self.controller.export_state())
+            except (StateMismatch, AttributeError, KeyError):
+                self._last_output = Output.OFF  # not transferable: start fresh at the next closed-loop tick
             self.controller = new
             self.allocator = Allocator(config.vehicle)
             self.battery.moment_coeff = float(config.vehicle.moment_coeff)
+            self.wind.model = config.vehicle
             self.rebuilds += 1
 
     # ------------------------------------------------------------------------------------------ telemetry
@@ -472,22 +403,37 @@ class Vehicle:
         """Collective thrust sent this tick (N)."""
         return self._thrust_n
 
+    @property
+    def estimate(self) -> VehicleEstimate | None:
+        return self._est
+
+    @property
+    def measurement(self) -> Measurement | None:
+        return self._meas
+
+    @property
+    def diagnostics(self) -> ControllerDiagnostics | None:
+        return self._diag
+
     def snapshot(self) -> VehicleSnapshot | None:
         """The vehicle now (None before the first measurement)."""
         sp, est = self._setpoint, self._est
         if sp is None or est is None:
             return None
         c = self.commander
+        prearm = c.prearm_failure()
         meas = self._meas
         euler = np.array(self._diag.z1[3:]) if self._diag is not None else np.array(meas.euler_rad, float)
         rates = np.array(meas.gyro_rad_s, float) if meas is not None and meas.gyro_rad_s is not None \
             else (np.array(self._diag.z2[3:]) if self._diag is not None else np.zeros(3))
-        w = self.wind.wind_ned_mps
+        w = self.wind.wind_ned_mps if c.in_air else None
+        sensors_fresh = self._last_valid_t is not None and self.t_s - self._last_valid_t < \
+            self.config.failsafe.sensor_timeout_s
         return VehicleSnapshot(
             t_s=self.t_s, ticks=self.ticks, armed=sp.armed, mode=sp.mode, output=sp.output,
-            landed_state=sp.landed_state, system_status=sp.system_status, prearm_ok=sp.prearm_ok,
-            prearm_failure=c.prearm_failure(), sensors_alive=not c.failsafe.sensors_lost and self._sensors_fresh(),
-            estimate_valid=bool(np.all(np.isfinite(est.position_ned_m))),
+            landed_state=sp.landed_state, system_status=sp.system_status, prearm_ok=prearm is None,
+            prearm_failure=prearm, sensors_alive=not c.failsafe.sensors_lost and sensors_fresh,
+            estimate_valid=sensors_fresh and math.isfinite(sum(est.position_ned_m)),
             position_ned_m=np.array(est.position_ned_m, float), velocity_ned_mps=np.array(est.velocity_ned_mps, float),
             euler_rad=euler, body_rates_rad_s=rates, thrust_n=self._thrust_n,
             thrust_max_n=self.config.vehicle.thrust_max_n, battery=self.battery.state,
@@ -496,11 +442,7 @@ class Vehicle:
             home_geodetic=c.home_geodetic(), gps=self.gps,
             wind_ned_mps=None if w is None else np.array(w, float),
             wind_std_horizontal_mps=self.wind.std_horizontal_mps, wind_std_vertical_mps=self.wind.std_vertical_mps,
-            mission=sp.mission, controller_errors=self.controller_errors)
-
-    def _sensors_fresh(self) -> bool:
-        return self._last_valid_t is not None and self.t_s - self._last_valid_t < self.config.failsafe.sensor_timeout_s
+            mission=c.mission_progress(), controller_errors=self.controller_errors)
 
 
-__all__ = ["Vehicle", "VehicleStep", "VehicleSnapshot", "GpsFix", "OriginEstimator", "WindFilter",
-           "drag_acceleration_ned", "invert_drag", "transfer_controller_state", "CONTROLLER_SECTIONS"]
+__all__ = ["Vehicle", "VehicleStep", "VehicleSnapshot", "GpsFix", "OriginEstimator", "CONTROLLER_SECTIONS"]

@@ -144,7 +144,6 @@ class HilParams:
     bind_port: int = 0  # 0 = any free port
     heartbeat_hz: float = 1.0
     plant_timeout_s: float = 2.0  # no HIL_SENSOR for this long: "plant lost"
-    measurement_hold_s: float = 0.5  # rejected samples: hold the last command this long, then motors off
     lockstep: bool = True  # set HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP in every reply
     rx_budget: int = 256  # datagrams drained per wake-up (bounds the work a flood can cause)
 
@@ -152,7 +151,6 @@ class HilParams:
         check(0 < self.plant_port < 65536, "plant_port", "must be a UDP port", self.plant_port)
         check(0 <= self.bind_port < 65536, "bind_port", "must be a UDP port (0 = any free port)", self.bind_port)
         check_positive(self, "heartbeat_hz", "plant_timeout_s", "rx_budget")
-        check_positive(self, "measurement_hold_s", allow_zero=True)
 
 
 @dataclass(frozen=True)
@@ -169,13 +167,17 @@ class LogParams:
 
 @dataclass(frozen=True)
 class RunParams:
-    """What the process flies on its own: ``scenario = "paper"`` arms and flies eq 78 from the first sample."""
+    """What the process flies on its own: ``scenario = "paper"`` arms and flies eq 78 in Offboard from the first
+    sample (autopilot.guidance.scenarios); the process exits when the scenario ends."""
 
     scenario: Literal["none", "paper"] = "none"
+    duration_s: float = 0.0  # length of the scenario (s of vehicle time); 0 = the scenario's own (paper: 60 s)
     seed: int = 0  # recorded with the logs (the autopilot itself draws no random numbers)
 
     def validate(self) -> None:
         check(self.seed >= 0, "seed", "must be >= 0", self.seed)
+        check(math.isfinite(self.duration_s) and self.duration_s >= 0.0, "duration_s", "must be >= 0 (0: the "
+              "scenario's own length)", self.duration_s)
 
 
 @dataclass(frozen=True)

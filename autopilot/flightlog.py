@@ -17,70 +17,60 @@ reply has been sent and written every ``flush_rows`` rows.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
-from autopilot.control.types import CHANNELS, Command, Measurement, Reference
+from autopilot.control.types import CHANNELS
+from sitl_common.logtable import NAN, Group, LogLayout
 
 _XYZ = ("x", "y", "z")
-
-#: Integer columns come first (formatted with %d), then floats (%.9g: exact for the float32 wire values).
-INT_COLUMNS = ("t_us", "armed", "valid")
-FLOAT_COLUMNS = (
-    "ref_x_m", "ref_y_m", "ref_z_m",
-    "ref_vx_mps", "ref_vy_mps", "ref_vz_mps",
-    "ref_ax_mps2", "ref_ay_mps2", "ref_az_mps2",
-    "ref_yaw_rad", "ref_yaw_rate_rad_s", "ref_yaw_acc_rad_s2",
-    *(f"meas_{a}_m" for a in _XYZ),
-    "meas_roll_rad", "meas_pitch_rad", "meas_yaw_rad",
-    *(f"meas_gyro_{a}_rad_s" for a in _XYZ),
-    *(f"meas_acc_{a}_mps2" for a in _XYZ),
-    *(f"z1_{c}" for c in CHANNELS),  # estimated output (m, rad)
-    *(f"z2_{c}" for c in CHANNELS),  # estimated rate (m/s, rad/s)
-    *(f"z3_{c}" for c in CHANNELS),  # estimated total disturbance (m/s², rad/s²)
-    *(f"nominal_input_{c}" for c in CHANNELS),
-    *(f"sigma_{c}" for c in CHANNELS),
-    *(f"gain_k1_{c}" for c in CHANNELS),
-    "thrust_n", "torque_roll_nm", "torque_pitch_nm", "torque_yaw_nm",
-    *(f"motor{i}_rad_s" for i in range(1, 5)),
-    "desired_roll_rad", "desired_pitch_rad",
-)
-AUTOPILOT_COLUMNS = INT_COLUMNS + FLOAT_COLUMNS
-
-_NAN = float("nan")
-_NAN3 = (_NAN,) * 3
-_NO_REFERENCE = (_NAN,) * 12
-_NO_MEASUREMENT = (_NAN,) * 12
-_NO_COMMAND = (_NAN,) * (6 * 6 + 4 + 4 + 2)
+_NAN3 = (NAN,) * 3
+_NAN4 = (NAN,) * 4
+_NAN6 = (NAN,) * 6
 
 
-def reference_values(ref: Reference | None) -> tuple:
-    if ref is None:
-        return _NO_REFERENCE
-    return (*ref.position_ned_m, *ref.velocity_ned_mps, *ref.acceleration_ned_mps2,
-            float(ref.yaw_rad), float(ref.yaw_rate_rad_s), float(ref.yaw_acc_rad_s2))
+def _ref(get: Callable[[Any], tuple], width: int) -> Callable[[Any], tuple]:
+    nan = (NAN,) * width
+    return lambda r: nan if r.reference is None else get(r.reference)
 
 
-def measurement_values(meas: Measurement | None) -> tuple:
-    if meas is None:
-        return _NO_MEASUREMENT
-    gyro = _NAN3 if meas.gyro_rad_s is None else meas.gyro_rad_s
-    accel = _NAN3 if meas.accel_mps2 is None else meas.accel_mps2
-    return (*meas.position_ned_m, *meas.euler_rad, *gyro, *accel)
+def _meas(get: Callable[[Any], tuple]) -> Callable[[Any], tuple]:
+    return lambda r: _NAN3 if r.measurement is None or get(r.measurement) is None else tuple(get(r.measurement))
 
 
-def command_values(cmd: Command | None) -> tuple:
-    if cmd is None:
-        return _NO_COMMAND
-    d = cmd.diagnostics
-    return (*d.z1, *d.z2, *d.z3, *d.nominal_input, *d.sigma, *d.gain_k1, float(cmd.thrust_n), *cmd.torque_nm,
-            *cmd.motor_speeds_rad_s,
-            float(d.desired_roll_rad), float(d.desired_pitch_rad))
+def _cmd(get: Callable[[Any], tuple], width: int) -> Callable[[Any], tuple]:
+    nan = (NAN,) * width
+    return lambda r: nan if r.command is None else get(r.command)
 
 
-def autopilot_row(t_us: int, armed: bool, valid: bool, ref: Reference | None, meas: Measurement | None,
-                  cmd: Command | None) -> tuple:
-    """One row of :data:`AUTOPILOT_COLUMNS` (``None`` parts become NaN)."""
-    return (t_us, int(armed), int(valid), *reference_values(ref), *measurement_values(meas), *command_values(cmd))
+#: ``autopilot.csv``, one row per tick of a :class:`autopilot.core.TickRecord` (t_us, armed, valid, reference,
+#: measurement, command): the three integer columns first.
+AUTOPILOT_LOG = LogLayout([
+    Group(("t_us",), lambda r: (r.t_us,), "t_us"),
+    Group(("armed",), lambda r: (int(r.armed),), "armed"),
+    Group(("valid",), lambda r: (int(r.valid),), "valid"),
+    Group(("ref_x_m", "ref_y_m", "ref_z_m"), _ref(lambda f: tuple(f.position_ned_m), 3), "reference.position_ned_m"),
+    Group(("ref_vx_mps", "ref_vy_mps", "ref_vz_mps"), _ref(lambda f: tuple(f.velocity_ned_mps), 3), "reference.velocity_ned_mps"),
+    Group(("ref_ax_mps2", "ref_ay_mps2", "ref_az_mps2"), _ref(lambda f: tuple(f.acceleration_ned_mps2), 3), "reference.acceleration_ned_mps2"),
+    Group(("ref_yaw_rad", "ref_yaw_rate_rad_s", "ref_yaw_acc_rad_s2"),
+          _ref(lambda f: (float(f.yaw_rad), float(f.yaw_rate_rad_s), float(f.yaw_acc_rad_s2)), 3)),
+    Group(tuple(f"meas_{a}_m" for a in _XYZ), _meas(lambda m: m.position_ned_m), "measurement.position_ned_m"),
+    Group(("meas_roll_rad", "meas_pitch_rad", "meas_yaw_rad"), _meas(lambda m: m.euler_rad), "measurement.euler_rad"),
+    Group(tuple(f"meas_gyro_{a}_rad_s" for a in _XYZ), _meas(lambda m: m.gyro_rad_s)),
+    Group(tuple(f"meas_acc_{a}_mps2" for a in _XYZ), _meas(lambda m: m.accel_mps2)),
+    Group(tuple(f"z1_{c}" for c in CHANNELS), _cmd(lambda c: c.diagnostics.z1, 6), "command.diagnostics.z1"),  # estimated output (m, rad)
+    Group(tuple(f"z2_{c}" for c in CHANNELS), _cmd(lambda c: c.diagnostics.z2, 6), "command.diagnostics.z2"),  # its rate (m/s, rad/s)
+    Group(tuple(f"z3_{c}" for c in CHANNELS), _cmd(lambda c: c.diagnostics.z3, 6), "command.diagnostics.z3"),  # total disturbance (m/s², rad/s²)
+    Group(tuple(f"nominal_input_{c}" for c in CHANNELS), _cmd(lambda c: c.diagnostics.nominal_input, 6),
+          "command.diagnostics.nominal_input"),
+    Group(tuple(f"sigma_{c}" for c in CHANNELS), _cmd(lambda c: c.diagnostics.sigma, 6), "command.diagnostics.sigma"),
+    Group(tuple(f"gain_k1_{c}" for c in CHANNELS), _cmd(lambda c: c.diagnostics.gain_k1, 6), "command.diagnostics.gain_k1"),
+    Group(("thrust_n",), _cmd(lambda c: (float(c.thrust_n),), 1), "command.thrust_n"),
+    Group(("torque_roll_nm", "torque_pitch_nm", "torque_yaw_nm"), _cmd(lambda c: tuple(c.torque_nm), 3), "command.torque_nm"),
+    Group(tuple(f"motor{i}_rad_s" for i in range(1, 5)), _cmd(lambda c: tuple(c.motor_speeds_rad_s), 4), "command.motor_speeds_rad_s"),
+    Group(("desired_roll_rad", "desired_pitch_rad"),
+          _cmd(lambda c: (float(c.diagnostics.desired_roll_rad), float(c.diagnostics.desired_pitch_rad)), 2)),
+], n_int=3)
+AUTOPILOT_COLUMNS = AUTOPILOT_LOG.columns
 
 
 class CsvLog:
@@ -124,14 +114,13 @@ class CsvLog:
 
 
 class FlightLog(CsvLog):
-    """``autopilot.csv``: :func:`autopilot_row` rows under :data:`AUTOPILOT_COLUMNS`."""
+    """``autopilot.csv``: rows of :data:`AUTOPILOT_LOG`, one per :class:`autopilot.core.TickRecord`."""
 
     def __init__(self, path: str | Path, flush_rows: int = 500) -> None:
-        super().__init__(path, AUTOPILOT_COLUMNS, len(INT_COLUMNS), flush_rows)
+        super().__init__(path, AUTOPILOT_COLUMNS, AUTOPILOT_LOG.n_int, flush_rows)
 
-    def log_tick(self, t_us: int, armed: bool, valid: bool, ref: Reference | None, meas: Measurement | None,
-                 cmd: Command | None) -> None:
-        self.append(autopilot_row(t_us, armed, valid, ref, meas, cmd))
+    def log_tick(self, rec: Any) -> None:
+        self.append(AUTOPILOT_LOG.row(rec))
 
 
-__all__ = ["AUTOPILOT_COLUMNS", "INT_COLUMNS", "FLOAT_COLUMNS", "autopilot_row", "CsvLog", "FlightLog"]
+__all__ = ["AUTOPILOT_LOG", "AUTOPILOT_COLUMNS", "CsvLog", "FlightLog"]

@@ -1,4 +1,10 @@
-"""Read a two-process flight's logs and merge them by ``t_us`` into one table for metrics and plots.
+"""A flight's logs → one table merged by ``t_us`` → the :class:`~gcs_tools.metrics.FlightRecord` metrics and plots
+read: the one code path from either runner.
+
+The two-process runner (and a hand-started or ``sitl up`` flight) leaves the processes' CSV logs; the in-process
+runner keeps its ticks in memory and builds the same columns from the same log layouts
+(:data:`autopilot.flightlog.AUTOPILOT_LOG`, :data:`sitl_plant.flightlog.PLANT_LOG`). Both become tables of
+columns, :func:`merge_tables` joins them, :func:`record_from_logs` maps them onto a FlightRecord.
 
 :func:`load_flight` returns ``dict[str, np.ndarray]`` (all arrays the same length, one entry per tick
 present in every log found):
@@ -19,8 +25,11 @@ segment is used.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
+
+from gcs_tools.metrics import FlightRecord
 
 SOURCES = (  # (file, key prefix, required)
     ("plant.csv", "plant", True),
@@ -62,8 +71,18 @@ def load_flight(directory: str | Path) -> dict[str, np.ndarray]:
         table = read_csv(path)
         if "t_us" not in table:
             raise ValueError(f"{path.name}: no t_us column")
+        tables.append((prefix, table))
+    return merge_tables(tables)
+
+
+def merge_tables(tables: Sequence[tuple[str, dict[str, np.ndarray]]]) -> dict[str, np.ndarray]:
+    """``[(prefix, table)]`` → one table keyed ``prefix.column``, inner-joined on ``t_us`` (of each table only the
+    segment after its clock last went back)."""
+    segments = []
+    for prefix, table in tables:
         seg = _last_segment(table["t_us"])
-        tables.append((prefix, {k: v[seg] for k, v in table.items()}))
+        segments.append((prefix, {k: v[seg] for k, v in table.items()}))
+    tables = segments
     common = tables[0][1]["t_us"]
     for _, table in tables[1:]:
         common = np.intersect1d(common, table["t_us"])
@@ -82,4 +101,52 @@ def columns(flight: dict[str, np.ndarray], prefix: str) -> list[str]:
     return [k[len(head):] for k in flight if k.startswith(head)]
 
 
-__all__ = ["load_flight", "read_csv", "columns", "SOURCES"]
+CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
+_RPY = ("roll", "pitch", "yaw")
+
+#: FlightRecord field ← the log columns it is made of (prefix "plant." or "autopilot.").
+_RECORD_FIELDS: dict[str, tuple[str, ...]] = {
+    "position_true": tuple(f"plant.truth_{c}_m" for c in "xyz"),
+    "position_ref": tuple(f"autopilot.ref_{c}_m" for c in "xyz"),
+    "position_est": tuple(f"autopilot.z1_{c}" for c in "xyz"),
+    "position_meas": tuple(f"plant.meas_{c}_m" for c in "xyz"),
+    "disturbance_est": tuple(f"autopilot.z3_{c}" for c in "xyz"),
+    "thrust_n": ("autopilot.thrust_n",),
+    "torque_nm": tuple(f"autopilot.torque_{c}_nm" for c in _RPY),
+    "euler_true": tuple(f"plant.truth_{c}_rad" for c in _RPY),
+    "euler_est": tuple(f"autopilot.z1_{c}" for c in _RPY),
+    "euler_ref": ("autopilot.desired_roll_rad", "autopilot.desired_pitch_rad", "autopilot.ref_yaw_rad"),
+    "gain_k1": tuple(f"autopilot.gain_k1_{c}" for c in CHANNELS),
+    "sigma": tuple(f"autopilot.sigma_{c}" for c in CHANNELS),
+    "motor_speeds_rad_s": tuple(f"autopilot.motor{i}_rad_s" for i in range(1, 5)),
+    "wind_ned_mps": tuple(f"plant.wind_{c}_mps" for c in "ned"),
+}
+#: disturbance_true = the plant's mean acceleration over the tick − the observers' nominal input b̂u
+_ACC_MEAN = tuple(f"plant.acc_mean_{c}_mps2" for c in "ned")
+_NOMINAL = tuple(f"autopilot.nominal_input_{c}" for c in "xyz")
+
+
+def record_columns(prefix: str) -> tuple[str, ...]:
+    """The columns of the ``prefix`` log ("plant" or "autopilot") a FlightRecord is made of."""
+    names = [n for cols in (*_RECORD_FIELDS.values(), _ACC_MEAN, _NOMINAL) for n in cols]
+    head = prefix + "."
+    return tuple(dict.fromkeys(n[len(head):] for n in names if n.startswith(head)))
+
+
+def record_from_logs(flight: dict[str, np.ndarray]) -> FlightRecord:
+    """Map the merged plant + autopilot columns onto a FlightRecord (row k: state at t_k)."""
+    def stack(names: tuple[str, ...]) -> np.ndarray:
+        return flight[names[0]] if len(names) == 1 else np.column_stack([flight[n] for n in names])
+
+    fields = {name: stack(cols) for name, cols in _RECORD_FIELDS.items()}
+    return FlightRecord(t_s=flight["t_s"] - flight["t_s"][0], disturbance_true=stack(_ACC_MEAN) - stack(_NOMINAL),
+                        **fields)
+
+
+def load_record(directory: str | Path) -> FlightRecord:
+    """The FlightRecord of the flight logs in ``directory``."""
+    return record_from_logs(load_flight(directory))
+
+
+__all__ = ["load_flight", "load_record", "merge_tables", "record_columns", "record_from_logs", "read_csv",
+           "columns", "SOURCES"]

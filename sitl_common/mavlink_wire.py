@@ -263,6 +263,20 @@ class DatagramDecoder:
         return sum(self.drops.values())
 
 
+class RawMessage:
+    """A message the common dialect lacks, given by name, id, CRC_EXTRA and its packed payload (wire order); the
+    encoder frames it like any other (e.g. PROTOCOL_VERSION, the standard-modes messages)."""
+
+    def __init__(self, name: str, msgid: int, crc_extra: int, payload: bytes):
+        self.name, self.msgid, self.crc_extra, self.payload = name, msgid, crc_extra, payload
+
+    def get_type(self) -> str:
+        return self.name
+
+    def to_dict(self) -> dict:
+        return {"mavpackettype": self.name, "msgid": self.msgid, "payload": self.payload.hex()}
+
+
 class FrameEncoder:
     """Unsigned MAVLink 2 frames with our own ids and sequence counter."""
 
@@ -275,17 +289,22 @@ class FrameEncoder:
 
     def frame(self, lay: Layout, *wire_values: Any) -> bytes:
         """A frame of ``lay``'s type from its payload values in wire order (arrays flattened): the fast path."""
-        payload = lay.struct.pack(*wire_values).rstrip(b"\x00") or b"\x00"
-        seq = self.seq
-        self.seq = (seq + 1) & 0xFF
-        body = _HEADER.pack(len(payload), 0, 0, seq, self.src_system, self.src_component, lay.msgid & 0xFFFF,
-                            lay.msgid >> 16) + payload
-        return b"\xfd" + body + _CRC.pack(_crc16(body, lay.crc_extra_byte))
+        return self._frame(lay.msgid, lay.crc_extra_byte, lay.struct.pack(*wire_values))
 
     def pack(self, msg: Any) -> bytes:
-        """The frame of a pymavlink message object."""
+        """The frame of a pymavlink message object (or of a :class:`RawMessage`)."""
+        if isinstance(msg, RawMessage):
+            return self._frame(msg.msgid, bytes((msg.crc_extra,)), msg.payload)
         lay = layout(type(msg).id)  # not msg.id: some messages have a field named "id"
         return self.frame(lay, *lay.values(msg))
+
+    def _frame(self, msgid: int, crc_extra_byte: bytes, payload: bytes) -> bytes:
+        payload = payload.rstrip(b"\x00") or b"\x00"
+        seq = self.seq
+        self.seq = (seq + 1) & 0xFF
+        body = _HEADER.pack(len(payload), 0, 0, seq, self.src_system, self.src_component, msgid & 0xFFFF,
+                            msgid >> 16) + payload
+        return b"\xfd" + body + _CRC.pack(_crc16(body, crc_extra_byte))
 
 
 class TlogWriter:
@@ -420,6 +439,23 @@ class MavlinkSocket:
         frame = self.encoder.pack(msg)
         return frame if self.send_frames((frame,), peer) else None
 
+    def send_frame_to(self, frame: bytes, peers: Sequence[Peer]) -> int:
+        """One frame to each of ``peers`` (a broadcast); written to the tlog once. → how many took it."""
+        sent = 0
+        for peer in peers:
+            try:
+                self.sock.sendto(frame, peer)
+                sent += 1
+            except OSError as exc:  # counted, never raised
+                if exc.errno in _TRANSIENT_ERRNOS and self._retry(frame, peer):
+                    sent += 1
+                else:
+                    self.send_errors += 1
+        if self.tlog is not None:
+            self.write_tlog()
+            self.tlog.write(frame)
+        return sent
+
     def send_frames(self, frames: Sequence[bytes], peer: Peer) -> int:
         """Send each frame as one datagram, back to back; → how many the socket took.
 
@@ -498,6 +534,7 @@ def parse_host_port(text: str, default_port: int | None = None, allow_zero: bool
     return host or "127.0.0.1", port
 
 
-__all__ = ["DROP_KINDS", "DROP_REASONS", "DatagramDecoder", "FrameEncoder", "Layout", "MavlinkSocket", "TlogWriter",
+__all__ = ["DROP_KINDS", "DROP_REASONS", "DatagramDecoder", "FrameEncoder", "Layout", "MavlinkSocket", "RawMessage",
+           "TlogWriter",
            "crc_x25", "layout", "resolve_ipv4", "parse_host_port", "Peer", "mavlink", "MAGIC_V1", "MAGIC_V2",
            "HEADER_V2"]

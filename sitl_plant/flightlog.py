@@ -19,36 +19,58 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, NamedTuple, Sequence
 
 import numpy as np
+
+from sitl_common.logtable import Group, LogLayout
 
 _XYZ = ("x", "y", "z")
 _NED = ("n", "e", "d")
 
-PLANT_COLUMNS: tuple[str, ...] = (
-    "t_us",
-    *(f"truth_{a}_m" for a in _XYZ),  # NED position
-    *(f"truth_v{a}_mps" for a in _NED),  # NED velocity
-    "truth_roll_rad", "truth_pitch_rad", "truth_yaw_rad",  # ZYX Euler
-    "truth_p_rad_s", "truth_q_rad_s", "truth_r_rad_s",  # FRD body rates
-    "truth_qw", "truth_qx", "truth_qy", "truth_qz",  # body->NED quaternion
-    *(f"wind_{a}_mps" for a in _NED),
-    *(f"drag_{a}_n" for a in _NED),
-    *(f"motor{i}_rad_s" for i in range(1, 5)),  # eq 13 numbering
-    "truth_on_ground",
-    *(f"acc_mean_{a}_mps2" for a in _NED),  # (v(t+dt) - v(t))/dt over the tick starting at t_us
-    *(f"cmd{i}_rad_s" for i in range(1, 5)),  # motor command flown over the tick
-    "armed", "held",  # held = 1: no reply in time, the previous command was flown (real time)
-    *(f"meas_{a}_m" for a in _XYZ),
-    "meas_roll_rad", "meas_pitch_rad", "meas_yaw_rad",
-    *(f"meas_gyro_{a}_rad_s" for a in _XYZ),
-    *(f"meas_acc_{a}_mps2" for a in _XYZ),  # specific force, FRD
-    *(f"meas_mag_{a}_gauss" for a in _XYZ),
-    "meas_pressure_hpa", "meas_pressure_alt_m", "meas_temperature_c",
-    "gps_new", "gps_lat_deg", "gps_lon_deg", "gps_alt_m",
-    *(f"gps_v{a}_mps" for a in _NED),
-)
+class PlantTick(NamedTuple):
+    """The ingredients of one ``plant.csv`` row (the tick loop stores them; the row is made later)."""
+
+    t_us: int
+    truth: Any  # at the tick's start
+    stepped: Any  # the truth after the step over the tick
+    command: Sequence[float]  # motor speeds flown over the tick, rad/s
+    armed: bool
+    held: bool
+    measurement: Any  # sent at the tick's start
+
+
+#: ``plant.csv``, one row per :class:`PlantTick`.
+#: The truth and the measurement are those at the tick's start ``t_us``; ``acc_mean`` is (v(t+dt) − v(t))/dt over
+#: the tick that starts there; ``held`` = 1: no reply in time, the previous command was flown (real time).
+PLANT_LOG = LogLayout([
+    Group(("t_us",), path="t_us"),
+    Group(tuple(f"truth_{a}_m" for a in _XYZ), path="truth.position_ned_m"),  # NED position
+    Group(tuple(f"truth_v{a}_mps" for a in _NED), path="truth.velocity_ned_mps"),  # NED velocity
+    Group(("truth_roll_rad", "truth_pitch_rad", "truth_yaw_rad"), path="truth.euler_rad"),  # ZYX Euler
+    Group(("truth_p_rad_s", "truth_q_rad_s", "truth_r_rad_s"), path="truth.omega_body_rad_s"),  # FRD body rates
+    Group(("truth_qw", "truth_qx", "truth_qy", "truth_qz"), path="truth.quaternion"),  # body->NED quaternion
+    Group(tuple(f"wind_{a}_mps" for a in _NED), path="truth.wind_ned_mps"),
+    Group(tuple(f"drag_{a}_n" for a in _NED), path="truth.drag_force_ned_n"),
+    Group(tuple(f"motor{i}_rad_s" for i in range(1, 5)), path="truth.motor_speeds_rad_s"),  # eq 13 numbering
+    Group(("truth_on_ground",), lambda r: (float(bool(r.truth.on_ground)),)),
+    Group(tuple(f"acc_mean_{a}_mps2" for a in _NED), path="stepped.mean_acceleration_ned_mps2"),
+    Group(tuple(f"cmd{i}_rad_s" for i in range(1, 5)), lambda r: tuple(r.command), "command"),  # flown over the tick
+    Group(("armed", "held"), lambda r: (int(r.armed), int(r.held))),
+    Group(tuple(f"meas_{a}_m" for a in _XYZ), path="measurement.position_ned_m"),
+    Group(("meas_roll_rad", "meas_pitch_rad", "meas_yaw_rad"), path="measurement.euler_rad"),
+    Group(tuple(f"meas_gyro_{a}_rad_s" for a in _XYZ), path="measurement.gyro_rad_s"),
+    Group(tuple(f"meas_acc_{a}_mps2" for a in _XYZ), path="measurement.accel_mps2"),  # specific force, FRD
+    Group(tuple(f"meas_mag_{a}_gauss" for a in _XYZ), path="measurement.mag_gauss"),
+    Group(("meas_pressure_hpa", "meas_pressure_alt_m", "meas_temperature_c"),
+          lambda r: (float(r.measurement.pressure_hpa), float(r.measurement.pressure_altitude_m),
+                     float(r.measurement.temperature_c))),
+    Group(("gps_new", "gps_lat_deg", "gps_lon_deg", "gps_alt_m"),
+          lambda r: (float(bool(r.measurement.gps_new_fix)), float(r.measurement.gps_lat_deg),
+                     float(r.measurement.gps_lon_deg), float(r.measurement.gps_alt_m))),
+    Group(tuple(f"gps_v{a}_mps" for a in _NED), path="measurement.gps_velocity_ned_mps"),
+], n_int=1)
+PLANT_COLUMNS = PLANT_LOG.columns
 
 TIMING_COLUMNS: tuple[str, ...] = (
     "tick", "t_us",
@@ -115,25 +137,6 @@ class CsvLog:
             self._file.close()
 
 
-def _vec(v: Any) -> list[float]:
-    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
-
-
-def truth_values(truth: Any) -> list[float]:
-    """The truth part of a plant.csv row (columns truth_x_m … truth_on_ground), at the tick's start."""
-    return [*_vec(truth.position_ned_m), *_vec(truth.velocity_ned_mps), *_vec(truth.euler_rad),
-            *_vec(truth.omega_body_rad_s), *_vec(truth.quaternion), *_vec(truth.wind_ned_mps),
-            *_vec(truth.drag_force_ned_n), *_vec(truth.motor_speeds_rad_s), float(bool(truth.on_ground))]
-
-
-def measurement_values(meas: Any) -> list[float]:
-    """The measurement part of a plant.csv row (columns meas_x_m … gps_vd_mps), as sent."""
-    return [*_vec(meas.position_ned_m), *_vec(meas.euler_rad), *_vec(meas.gyro_rad_s), *_vec(meas.accel_mps2),
-            *_vec(meas.mag_gauss), float(meas.pressure_hpa), float(meas.pressure_altitude_m),
-            float(meas.temperature_c), float(bool(meas.gps_new_fix)), float(meas.gps_lat_deg),
-            float(meas.gps_lon_deg), float(meas.gps_alt_m), *_vec(meas.gps_velocity_ned_mps)]
-
-
 class PlantFlightLog(CsvLog):
     """plant.csv; :meth:`record` takes the truth and measurement at the tick's start and the step's result
     (objects the plant does not change afterwards: they are read when the row is formatted)."""
@@ -143,12 +146,10 @@ class PlantFlightLog(CsvLog):
 
     def record(self, t_us: int, truth_at_t: Any, stepped: Any, cmd_rad_s: Sequence[float], armed: bool,
                held: bool, meas_at_t: Any) -> None:
-        self.append((t_us, truth_at_t, stepped, cmd_rad_s, armed, held, meas_at_t))
+        self.append(PlantTick(t_us, truth_at_t, stepped, cmd_rad_s, armed, held, meas_at_t))
 
-    def _row(self, item: tuple) -> list[float | int]:
-        t_us, truth, stepped, cmd, armed, held, meas = item
-        return [t_us, *truth_values(truth), *_vec(stepped.mean_acceleration_ned_mps2), *_vec(cmd), int(armed),
-                int(held), *measurement_values(meas)]
+    def _row(self, item: tuple) -> tuple:
+        return PLANT_LOG.row(item)
 
 
 class PlantTimingLog(CsvLog):
@@ -199,4 +200,4 @@ def write_json(path: str | Path, data: dict[str, Any]) -> None:
 
 
 __all__ = ["PLANT_COLUMNS", "TIMING_COLUMNS", "CsvLog", "PlantFlightLog", "PlantTimingLog",
-           "truth_values", "measurement_values", "timing_summary", "write_json"]
+           "PLANT_LOG", "PlantTick", "timing_summary", "write_json"]

@@ -245,7 +245,9 @@ def test_disarmed_replies_zeros(start, plant):
 
 
 def test_non_finite_or_missing_measurements_are_never_flown(start, plant):
-    ap = start(env={"AUTOPILOT_HIL__MEASUREMENT_HOLD_S": "0.05"})  # hold 5 ticks, then motors off
+    """Rejected samples hold the last command up to failsafe.sensor_timeout_s; then the sensor failsafe acts, as
+    on every path (docs/commander.md): on the ground it disarms (in the air it would descend open loop)."""
+    ap = start(env={"AUTOPILOT_FAILSAFE__SENSOR_TIMEOUT_S": "0.05"})  # 5 ticks
     replies = _hover_like_flight(plant, 20)
     last = replies[-1].controls
     t = 20 * PERIOD_US
@@ -260,22 +262,22 @@ def test_non_finite_or_missing_measurements_are_never_flown(start, plant):
         assert all(math.isfinite(c) for c in r.controls)
         held.append(r)
         t += PERIOD_US
-    # within the 0.05 s hold: the last good command, armed
+    # within the 0.05 s timeout: the last good command, armed
     assert all(r.controls == last and r.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED for r in held)
-    # beyond it: motors stopped, armed bit cleared
+    # beyond it: the sensor failsafe, on the ground: disarmed, motors stopped
     for _ in range(3):
         r = plant.tick(t, euler=(0.0, NAN, 0.0))
         t += PERIOD_US
     assert r.controls == [0.0] * 16 and not r.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    # valid samples again: control resumes
+    # valid samples again: the estimate is back, the vehicle stays disarmed (nothing re-arms it)
     r = plant.tick(t)
-    assert r.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and max(r.controls[:4]) > 0.0
+    assert not r.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and r.controls == [0.0] * 16
     summary = ap.stop()
     rejected = summary["link"]["rejected"]
     assert rejected["non_finite"] == 3 + 3 and rejected["missing_odometry"] == 1 and rejected["missing_attitude"] == 1
     assert summary["motor_stops"] == 1
     out = ap.output()
-    assert "non-finite measurement rejected" in out and "motors stopped" in out and "control resumed" in out
+    assert "non-finite measurement rejected" in out and "Failsafe: sensor data lost, disarming" in out
     log = read_csv(ap.log_dir / "autopilot.csv")
     assert np.sum(log["valid"] == 0) == 8 and np.all(np.isnan(log["meas_x_m"][log["valid"] == 0]))
 

@@ -8,7 +8,8 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.commands import CommandOutcome, CommandService, command_id
-from autopilot.mavlink.service import PROTOCOL_CAPABILITIES, GroundLink, ServiceHost, make_encoder
+from autopilot.mavlink.service import PROTOCOL_CAPABILITIES
+from mavharness import GroundLink, ServiceHost, make_encoder
 
 ARM = mavlink2.MAV_CMD_COMPONENT_ARM_DISARM
 TAKEOFF = mavlink2.MAV_CMD_NAV_TAKEOFF

@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import common as M
 
 from autopilot.mavlink.missions import item_message
 from autopilot.mavlink.params import decode_value
-from autopilot.mavlink.service import GroundLink
+from mavharness import GroundLink
 from autopilot.vehicle.mission import MissionItem, MissionResult
 from wpl_round_trip import check_wpl_round_trip
 from gcs_tools.flightlogs import load_flight

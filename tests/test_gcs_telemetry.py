@@ -1,8 +1,8 @@
 """GCS link and telemetry: stream scheduler, message contents, commands, several ground stations, bad input.
 
-The vehicle is the real one (autopilot.vehicle.vehicle.Vehicle: commander, FxtESO-ASMC, battery) flying the
-real plant (sitl_plant.plant.Plant) in one thread at 5x real time; the ground stations are pymavlink sockets
-talking to its real GCS UDP socket (autopilot.mavlink.gcs) on loopback.
+The vehicle is the real one (autopilot.core.VehicleCore: commander, FxtESO-ASMC, battery) flying the real plant
+(gcs_tools.inprocess.InProcessFlight, as the in-process runner does) in one thread at 5x real time; the ground
+stations are pymavlink sockets talking to its real GCS UDP socket (autopilot.mavlink.gcs) on loopback.
 """
 
 from __future__ import annotations
@@ -17,17 +17,19 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from autopilot.app import Router
+from autopilot.mavlink.router import Router
 from autopilot.config import GcsRates, load_config
 from autopilot.control.types import Measurement
 from autopilot.mavlink.gcs import GcsLink, GroundStationLink
 from autopilot.mavlink.params import ParamStore
-from autopilot.mavlink.service import PROTOCOL_CAPABILITIES, GroundLink, make_encoder
+from autopilot.mavlink.service import PROTOCOL_CAPABILITIES
+from mavharness import GroundLink, make_encoder
 from autopilot.mavlink.telemetry import MIN_INTERVAL_S, STREAMS, StreamScheduler
 from sitl_common.mavlink_wire import crc_x25
 from autopilot.vehicle.modes import FlightMode, decode_custom_mode
 from autopilot.vehicle.vehicle import GpsFix, Vehicle
 from sitl_plant.config import load_config as plant_config
+from gcs_tools.inprocess import InProcessFlight
 from sitl_plant.plant import Plant
 
 HOME = (47.397742, 8.545594, 488.0)  # the plant's default home (PX4's)
@@ -35,7 +37,7 @@ OUTPUT_PORT = 25140  # a listening "QGroundControl" for the outputs test (test p
 
 
 class SimVehicle:
-    """Plant + Vehicle + GroundStationLink in one thread, paced at ``speed`` x real time."""
+    """Plant + vehicle core + GroundStationLink in one thread, paced at ``speed`` x real time."""
 
     def __init__(self, tmp_path, *, wind=(0.0, 0.0, 0.0), outputs=(), speed=5.0, autopilot=None):
         pc = plant_config(overrides={"wind": {"intensity": "none", "mean_ned_mps": list(wind)}})
@@ -44,12 +46,13 @@ class SimVehicle:
         for key, value in (autopilot or {}).items():
             tree.setdefault(key, {}).update(value)
         self.config = load_config(overrides=tree)
-        self.plant = Plant(pc)
-        self.vehicle = Vehicle(self.config)
+        self.flight = InProcessFlight(pc, self.config, keep_ticks=False)
+        self.core = self.flight.core
         self.router = Router(log=lambda text: None)
         self.store = ParamStore(self.config, tmp_path / "params.json")
-        self.gcs = GroundStationLink(self.config, self.router, lambda: self.vehicle, store=self.store,
-                                     log=lambda text: None)
+        self.gcs = GroundStationLink(self.config, self.router, lambda: self.core.vehicle, store=self.store,
+                                     mission=self.core.mission, log=lambda text: None)
+        self.core.gcs = self.gcs
         self.address = self.gcs.link.address
         self.speed = speed
         self.lock = threading.Lock()  # held while a tick runs (tests read vehicle state under it)
@@ -65,16 +68,8 @@ class SimVehicle:
         while not self.stop.is_set():
             with self.lock:
                 w0 = time.perf_counter()
-                meas = self.plant.measure()
-                m = Measurement(meas.t_s, meas.position_ned_m, meas.euler_rad, meas.gyro_rad_s, meas.accel_mps2)
-                if meas.gps_new_fix:
-                    self.vehicle.on_gps(GpsFix(meas.t_s, meas.gps_lat_deg, meas.gps_lon_deg, meas.gps_alt_m, 3, 12,
-                                               0.3, 0.5))
-                step = self.vehicle.tick(meas.t_s, m, gcs_link_alive=self.gcs.gcs_alive())
-                self.plant.step(step.motor_speeds_rad_s)
+                self.flight.tick()
                 self.tick_wall_s.append(time.perf_counter() - w0)
-                self.vehicle.after_tick()
-                self.gcs.after_tick()
                 now = time.monotonic()
                 for msg, peer in self.gcs.link.receive(64):
                     self.router.dispatch(msg, peer, now)
@@ -83,6 +78,14 @@ class SimVehicle:
             sleep = t0 + k * dt / self.speed - time.monotonic()
             if sleep > 0:
                 time.sleep(sleep)
+
+    @property
+    def vehicle(self) -> Vehicle:
+        return self.core.vehicle
+
+    @property
+    def plant(self) -> Plant:
+        return self.flight.plant
 
     def wait(self, cond, timeout_s: float = 20.0) -> bool:
         deadline = time.monotonic() + timeout_s
@@ -198,7 +201,7 @@ def test_every_stream_arrives_with_sane_content(sim, gcs):
     assert len(set(bat.voltages[:4])) == 1 and abs(bat.voltages[0] * 4 - st.voltage_battery) < 8
     assert bat.voltages[4] == 0xFFFF and bat.battery_remaining == 100
     gps = got["GPS_RAW_INT"][-1]
-    assert gps.fix_type == 3 and gps.satellites_visible == 12
+    assert gps.fix_type == 3 and gps.satellites_visible == 10  # what the plant's HIL_GPS says
     home = got["HOME_POSITION"][-1]
     gpos = got["GLOBAL_POSITION_INT"][-1]
     for lat, lon, alt_mm in ((home.latitude, home.longitude, home.altitude), (gpos.lat, gpos.lon, gpos.alt)):
@@ -496,10 +499,11 @@ def _hil_sample(plant):
 def test_vehicle_core_sensor_loss_and_physics_reset():
     """The app's HIL client: the plant going silent in flight → the commander, run on the wall clock, descends
     (sensor failsafe); the plant's time going backwards → a new, disarmed vehicle."""
-    from autopilot.app import VehicleCore
+    from autopilot.core import VehicleCore
 
     config = load_config(overrides={"commander": {"disarm_preflight_s": 0.0}})
-    core = VehicleCore(config, lambda: Vehicle(config), log=lambda t: None)
+    lines: list[str] = []
+    core = VehicleCore(config, log=lines.append)
     clock = [0.0]
     core._clock = lambda: clock[0]
     plant = Plant(plant_config(overrides={"wind": {"intensity": "none", "mean_ned_mps": [0.0, 0.0, 0.0]}}))
@@ -526,7 +530,7 @@ def test_vehicle_core_sensor_loss_and_physics_reset():
     for k in range(1, 6):  # the plant is silent: 0.6 s, 0.7 s, ...
         core.poll(clock[0] + 0.5 + 0.1 * k)
     assert core.blind_ticks > 0 and v.commander.mode is FlightMode.DESCEND
-    assert any(e.text == "Failsafe: sensor data lost, descending" for e in v.drain_events()[0])
+    assert "[critical] Failsafe: sensor data lost, descending" in lines  # the process log, as PX4's console
     plant = Plant(plant_config())  # a restarted plant: its time starts again at 0
     sample = _hil_sample(plant)
     core.hil_reset()

@@ -3,7 +3,7 @@
 The link is driven with the wall-clock times it is handed (``poll(now_s)``, ``handle_frame(..., now_s)``), so the
 heartbeat schedule is checked on exact times, not by sleeping: every CONNECT_HEARTBEAT_S until the plant's
 first frame, then 1/heartbeat_hz; fast again while the plant is lost, normal once it is back. The frames are
-the plant's own (sitl_plant.hil_link.TickEncoder) and the flight core is the app's, with the real controller.
+the plant's own (sitl_plant.hil_link.TickEncoder) and the vehicle core is the app's, flying the paper scenario with the real controller.
 """
 
 from __future__ import annotations
@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.app import FlightCore, PaperScenario
 from autopilot.config import load_config
-from autopilot.control.controllers import make_controller
+from autopilot.core import VehicleCore
 from autopilot.mavlink.hil import CONNECT_HEARTBEAT_S, HilLink
 from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder
 from sitl_plant.hil_link import TickEncoder
@@ -41,9 +40,9 @@ class Wire:
 
 @pytest.fixture
 def link():
-    config = load_config(None)
+    config = load_config(None, overrides={"run": {"scenario": "paper"}})
     wire = Wire()
-    core = FlightCore(config, make_controller("fxteso-asmc", config), PaperScenario(), log=lambda _: None)
+    core = VehicleCore(config, log=lambda _: None)
     hil = HilLink(config.hil, PLANT, config.vehicle.omega_max_rad_s, core, wire.send_frame, lambda _: None,
                   encoder=FrameEncoder(1, 1))
     return hil, wire, config

@@ -9,8 +9,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.commands import CommandService
 from autopilot.mavlink.missions import INT32_MAX, MissionService, item_from_message, item_message
-from autopilot.mavlink.service import GroundLink, ServiceHost, make_encoder
-from autopilot.vehicle.mission import MavCmd, MavFrame, Mission, MissionItem, MissionResult, validate_mission
+from mavharness import GroundLink, ServiceHost, make_encoder
+from autopilot.vehicle.mission import (MavCmd, MavFrame, Mission, MissionExecutor, MissionItem, MissionResult,
+                                       MissionState, validate_mission)
 from wpl_round_trip import check_wpl_round_trip
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -43,17 +44,32 @@ def _same(a: MissionItem, b: MissionItem, tol=1e-9) -> bool:
         (math.isnan(x) and math.isnan(y)) or x == pytest.approx(y, abs=tol) for x, y in zip(pa, pb))
 
 
+class RecordingExecutor(MissionExecutor):
+    """The vehicle's mission executor, keeping every mission it was handed."""
+
+    def __init__(self):
+        super().__init__()
+        self.changes: list[Mission] = []
+
+    def replace(self, mission: Mission) -> None:
+        super().replace(mission)
+        self.changes.append(mission)
+
+
 @pytest.fixture
 def vehicle():
-    changes = []
+    executor = RecordingExecutor()
+    changes = executor.changes
+    control = {"refuse": False, "mission_mode": 0}
     host = ServiceHost()
-    service = host.add(MissionService(host.send, host.mav, max_items=20, on_mission_changed=changes.append,
-                                      item_timeout_s=0.15, retries=3))
+    service = host.add(MissionService(host.send, host.mav, executor, max_items=20,
+                                      set_current=lambda seq: not control["refuse"] and executor.set_current(seq),
+                                      mission_mode=lambda: control["mission_mode"], item_timeout_s=0.15, retries=3))
     commands = host.add(CommandService(host.send, host.mav))  # hosted next to it, as in the app
     commands.register("DO_SET_MISSION_CURRENT", lambda req: service.do_set_mission_current(req.param(1)))
     host.start()
     gcs = GroundLink(host.address)
-    yield {"service": service, "gcs": gcs, "host": host, "changes": changes}
+    yield {"service": service, "gcs": gcs, "host": host, "changes": changes, "control": control}
     gcs.close()
     host.close()
 
@@ -288,24 +304,26 @@ def test_fence_and_rally_are_empty_not_errors(vehicle):
 def test_set_current_and_progress(vehicle):
     gcs, service = vehicle["gcs"], vehicle["service"]
     _upload_good(vehicle)
+    gcs.expect("MISSION_CURRENT", where=lambda m: m.seq == 0)  # the new mission's, after the final ACK
     gcs.send(gcs.mav.mission_set_current_encode(1, 1, 3))
     current = gcs.expect("MISSION_CURRENT")
     assert current.seq == 3 and current.total == len(_items())
     assert current.mission_state == mavlink2.MISSION_STATE_NOT_STARTED
     gcs.send(gcs.mav.mission_set_current_encode(1, 1, 99))
     assert b"99" in gcs.expect("STATUSTEXT").text.encode()
-    service.on_set_current = lambda seq: False  # the commander refuses
+    vehicle["control"]["refuse"] = True  # the commander refuses
     gcs.send(gcs.mav.mission_set_current_encode(1, 1, 1))
-    assert gcs.expect("STATUSTEXT") is not None and service.current_seq == 3
+    assert gcs.expect("STATUSTEXT") is not None and service.executor.current == 3
     assert service.do_set_mission_current(2) == mavlink2.MAV_RESULT_DENIED
-    service.on_set_current = None
+    vehicle["control"]["refuse"] = False
     gcs.send(gcs.mav.command_long_encode(1, 1, mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT, 0, 2, 0, 0, 0, 0, 0, 0))
     seen = {}
     while len(seen) < 2 and (msg := gcs.expect(("COMMAND_ACK", "MISSION_CURRENT"))) is not None:
         seen[msg.get_type()] = msg
     assert seen["COMMAND_ACK"].result == mavlink2.MAV_RESULT_ACCEPTED
-    assert seen["MISSION_CURRENT"].seq == 2 and service.current_seq == 2
-    service.update_progress(4, mavlink2.MISSION_STATE_ACTIVE, 1)  # commander progress: broadcast on change
+    assert seen["MISSION_CURRENT"].seq == 2 and service.executor.current == 2
+    service.executor.current, service.executor.state = 4, MissionState.ACTIVE  # the Mission mode flies on:
+    vehicle["control"]["mission_mode"] = 1  # MISSION_CURRENT is broadcast on change
     current = gcs.expect("MISSION_CURRENT", where=lambda m: m.seq == 4)
     assert current.mission_state == mavlink2.MISSION_STATE_ACTIVE and current.mission_mode == 1
 

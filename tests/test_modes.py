@@ -16,7 +16,8 @@ from autopilot.vehicle.modes import (SELECTABLE_MODES, FlightMode, Px4AutoSubMod
                                      decode_custom_mode, encode_custom_mode, mode_from_name, mode_from_px4)
 
 PYMAVLINK_NAMES = {FlightMode.HOLD: "LOITER", FlightMode.TAKEOFF: "TAKEOFF", FlightMode.MISSION: "MISSION",
-                   FlightMode.RETURN: "RTL", FlightMode.LAND: "LAND", FlightMode.DESCEND: "LAND"}
+                   FlightMode.RETURN: "RTL", FlightMode.LAND: "LAND", FlightMode.DESCEND: "LAND",
+                   FlightMode.OFFBOARD: "OFFBOARD"}
 
 
 def test_custom_mode_layout_is_px4s():
@@ -33,7 +34,8 @@ def test_round_trip_and_pymavlink_decoding(mode):
     main, sub = decode_custom_mode(mode.custom_mode)
     assert (main, sub) == (mode.main_mode, mode.sub_mode)
     assert encode_custom_mode(main, sub) == mode.custom_mode
-    expected = FlightMode.LAND if mode is FlightMode.DESCEND else mode  # DESCEND reports as AUTO.LAND
+    # DESCEND reports as AUTO.LAND; OFFBOARD is entered by the vehicle's own scenario, not by a mode code
+    expected = {FlightMode.DESCEND: FlightMode.LAND, FlightMode.OFFBOARD: None}.get(mode, mode)
     assert mode_from_px4(main, sub) is expected
     # pymavlink/MAVProxy: same numbers in its px4_map, same name back from a HEARTBEAT
     name = PYMAVLINK_NAMES[mode]
@@ -136,7 +138,8 @@ def test_mavsdk_decodes_and_sets_modes_over_udp():
         for mode in FlightMode:
             vehicle.custom_mode = mode.custom_mode
             want = MavsdkMode[{"Hold": "HOLD", "Takeoff": "TAKEOFF", "Mission": "MISSION",
-                               "ReturnToLaunch": "RETURN_TO_LAUNCH", "Land": "LAND"}[mode.mavsdk_name]]
+                               "ReturnToLaunch": "RETURN_TO_LAUNCH", "Land": "LAND",
+                               "Offboard": "OFFBOARD"}[mode.mavsdk_name]]
             assert _wait_for(lambda: telemetry.flight_mode() == want), (mode, telemetry.flight_mode())
         # MAVSDK's mode changes, decoded by the commander
         cmd = _commander_on_ground()

@@ -60,7 +60,7 @@ VEHICLE = textwrap.dedent("""
         for topic, build in (("position", lambda: schema.position(t, meas)),
                              ("attitude", lambda: schema.attitude(t, meas, diag)),
                              ("estimator", lambda: schema.estimator(t, diag, "fxteso")),
-                             ("wind", lambda: schema.wind(t, diag, VehicleModel())),
+                             ("wind", lambda: schema.wind(t, (4.0, 0.5, 0.0), diag.z3)),
                              ("status", lambda: schema.status(t, mode="MISSION", armed=True)),
                              ("timing", lambda: schema.timing(t, {"ticks": k, "compute_ms": {"p50": 0.3, "p99": 0.75,
                                                                   "max": 1.0}}, telemetry=bridge.stats()))):
@@ -244,12 +244,13 @@ def test_native_topology_plant_autopilot_zenoh_monitor(sitl, tmp_path):
             if proc.poll() is None:
                 proc.terminate()
                 proc.wait(10)
-    assert once.returncode == 0 and re.search(r"^\s*1\s+PAPER armed", once.stdout, re.M), once.stdout
+    assert once.returncode == 0 and re.search(r"^\s*1\s+OFFBOARD armed", once.stdout, re.M), once.stdout
     # the GCS link's messages are bridged too, and agree with what the ground station received over UDP
     bridged = got.get("sitl/1/mavlink/HEARTBEAT")
     assert bridged, sorted(got)
-    for name in ("type", "autopilot", "base_mode", "custom_mode", "system_status"):
-        assert bridged[-1]["fields"][name] == getattr(heartbeat, name), name
+    last = bridged[-1]["fields"]
+    assert (last["type"], last["autopilot"]) == (heartbeat.type, heartbeat.autopilot)  # the scripted flight is the vehicle's, seen as any flight: armed, in OFFBOARD
+    assert last["base_mode"] & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED and (last["custom_mode"] >> 16) & 0xFF == 6
     for key in ("state", "attitude", "position", "estimator", "controller", "wind", "status"):
         samples = got.get(f"sitl/1/{key}", [])
         assert samples, (key, sorted(got))

@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.config import AutopilotConfig
 from autopilot.mavlink.params import (INT32, PARAM_TABLE, REAL32, ParamService, ParamSpec, ParamStore, check_table,
                                       decode_value, encode_value, uncovered_fields)
-from autopilot.mavlink.service import GroundLink, ServiceHost, make_encoder
+from mavharness import GroundLink, ServiceHost, make_encoder
 
 
 @pytest.fixture

@@ -42,8 +42,8 @@ def test_derivatives_match_finite_differences():
     ts = ts[np.min(np.abs(ts[:, None] - np.array(KINKS)), axis=1) > 2 * h]
     for t in ts:
         r, rp, rm = TRAJ.sample(t), TRAJ.sample(t + h), TRAJ.sample(t - h)
-        np.testing.assert_allclose((rp.position_ned_m - rm.position_ned_m) / (2 * h), r.velocity_ned_mps, atol=1e-6)
-        np.testing.assert_allclose((rp.velocity_ned_mps - rm.velocity_ned_mps) / (2 * h), r.acceleration_ned_mps2,
+        np.testing.assert_allclose((np.subtract(rp.position_ned_m, rm.position_ned_m)) / (2 * h), r.velocity_ned_mps, atol=1e-6)
+        np.testing.assert_allclose((np.subtract(rp.velocity_ned_mps, rm.velocity_ned_mps)) / (2 * h), r.acceleration_ned_mps2,
                                    atol=1e-6)
         assert (rp.yaw_rad - rm.yaw_rad) / (2 * h) == pytest.approx(r.yaw_rate_rad_s, abs=1e-6)
         assert (rp.yaw_rate_rad_s - rm.yaw_rate_rad_s) / (2 * h) == pytest.approx(r.yaw_acc_rad_s2, abs=1e-6)

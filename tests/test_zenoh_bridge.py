@@ -108,7 +108,7 @@ def publish_tick(bridge: ZenohBridge, k: int, now: float | None = None, inputs=N
         "position": lambda: schema.position(t, meas, ref),
         "estimator": lambda: schema.estimator(t, cmd.diagnostics, "fxteso"),
         "controller": lambda: schema.controller(t, cmd, "fxteso-asmc"),
-        "wind": lambda: schema.wind(t, cmd.diagnostics, VehicleModel()),
+        "wind": lambda: schema.wind(t, (4.0, 0.5, 0.0), cmd.diagnostics.z3),
         "timing": lambda: schema.timing(t, {"ticks": k, "compute_ms": {"p50": 0.2, "p99": float("nan"),
                                                                        "max": 0.5}},
                                         rate_hz=100.0, telemetry=bridge.stats()),
@@ -174,7 +174,7 @@ def test_builders_validate_and_validate_rejects_bad_payloads():
     t, meas, cmd, ref = flight_inputs(10)
     payloads = {"state": schema.state(t, cmd.diagnostics), "attitude": schema.attitude(t, meas),
                 "position": schema.position(t, meas), "estimator": schema.estimator(t, cmd.diagnostics),
-                "controller": schema.controller(t, cmd), "wind": schema.wind(t, cmd.diagnostics, VehicleModel()),
+                "controller": schema.controller(t, cmd), "wind": schema.wind(t, (4.0, 0.5, 0.0), cmd.diagnostics.z3),
                 "timing": schema.timing(t, {"ticks": 3, "period_error_ms": {"p50": 0.1, "p99": float("nan"),
                                                                              "max": 1.0}}),
                 "status": schema.status(t, mode="HOLD", armed=False)}
@@ -202,26 +202,12 @@ def test_builders_validate_and_validate_rejects_bad_payloads():
         schema.validate(json.loads(encode_json(schema.mavlink(1.0, msg))), "mavlink/ATTITUDE")
 
 
-def test_wind_estimate_inverts_the_drag_model_of_eq22():
-    """Disturbances made with eq 22 from a known wind and velocity give that wind back, per axis and sign."""
-    vm = VehicleModel()
-    rng = np.random.default_rng(5)
-    k = 0.5 * vm.air_density_kgm3 * np.asarray(vm.drag_coeff) * np.asarray(vm.drag_area_m2)
-    for _ in range(50):
-        wind_true, velocity = rng.normal(0, 8, 3), rng.normal(0, 3, 3)
-        rel = velocity - wind_true
-        delta_n = -k * rel * np.abs(rel)  # eq 22
-        z3 = delta_n / vm.mass_kg  # eqs 19-21: the observer sees δ/m_u
-        est = schema.estimate_wind_ned(z3, velocity, mass_kg=vm.mass_kg, drag_coeff=vm.drag_coeff,
-                                       drag_area_m2=vm.drag_area_m2, air_density_kgm3=vm.air_density_kgm3)
-        np.testing.assert_allclose(est, wind_true, rtol=1e-9, atol=1e-9)
-    # hovering in a wind blowing from the north-west: direction_from 315°
-    w = np.array([-6.0, 6.0, 0.0])  # blowing toward the south-east
-    hover_delta_n = -k * (0.0 - w) * np.abs(0.0 - w)  # eq 22 with ḋ = 0
-    diag = ControllerDiagnostics(z3=np.r_[hover_delta_n / vm.mass_kg, 0, 0, 0])
-    payload = schema.wind(0.0, diag, vm)
-    np.testing.assert_allclose(payload["wind_ned_mps"], w, atol=1e-9)
-    assert payload["direction_from_deg"] == pytest.approx(315.0)
+def test_wind_payload_carries_the_estimate_and_where_it_blows_from():
+    """The wind topic is the vehicle's estimate as given; a wind blowing toward the south-east comes from 315°."""
+    payload = schema.wind(0.0, (-6.0, 6.0, 0.0), (0.1, -0.2, 0.3, 9.0, 9.0, 9.0))
+    np.testing.assert_allclose(payload["wind_ned_mps"], [-6.0, 6.0, 0.0])
+    assert payload["direction_from_deg"] == pytest.approx(315.0) and payload["disturbance_ned_mps2"] == [0.1, -0.2, 0.3]
+    schema.validate(json.loads(encode_json(payload)), "wind")
 
 
 # ------------------------------------------------------------------------------------------- data flow
@@ -543,8 +529,8 @@ def test_second_vehicle_on_the_default_port_joins_the_first():
 
 
 def test_tick_telemetry_publishes_from_flight_core_records():
-    """The FlightCore listener builds and publishes the due topics from the app's TickRecord."""
-    from autopilot.app import TickRecord
+    """The core's listener builds and publishes the due topics from the core's TickRecord."""
+    from autopilot.core import TickRecord
     from autopilot.timing import TickTimer
 
     port = free_port()
@@ -560,7 +546,7 @@ def test_tick_telemetry_publishes_from_flight_core_records():
         for k in range(120):
             t, meas, cmd, ref = flight_inputs(k)
             timer.record(int(t * 1e6), k * 10_000_000, k * 10_000_000 + 200_000, k * 10_000_000 + 250_000)
-            listener(TickRecord(int(t * 1e6), True, True, ref, meas, cmd))
+            listener(TickRecord(int(t * 1e6), True, True, ref, meas, cmd, wind_ned_mps=(4.0, 0.5, 0.0)))
             time.sleep(0.01)
         assert wait_for(lambda: all(got.count(f"sitl/core/{t}") for t in schema.TOPICS), 5.0), list(got.samples)
         for topic in schema.TOPICS:

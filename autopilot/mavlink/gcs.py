@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import errno
 import math
-import socket
-import struct
 import sys
 import time
 from collections import OrderedDict
@@ -32,16 +30,13 @@ from autopilot.mavlink.commands import CommandRequest, CommandService
 from autopilot.mavlink.missions import MissionService
 from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
-from autopilot.mavlink.telemetry import RawMessage, TelemetryService
-from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder, Peer, TlogWriter, crc_x25, resolve_ipv4
+from autopilot.mavlink.telemetry import TelemetryService
+from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, parse_host_port,
+                                      resolve_ipv4)
 from autopilot.vehicle.commander import FORCE_MAGIC
-from autopilot.vehicle.mission import GLOBAL_FRAMES, RELATIVE_FRAMES
+from autopilot.vehicle.mission import GLOBAL_FRAMES, RELATIVE_FRAMES, MissionExecutor
 from autopilot.vehicle.modes import FlightMode
 from autopilot.vehicle.vehicle import Vehicle, VehicleSnapshot
-
-MAGIC_V1 = 0xFE
-_HEADER_V2 = struct.Struct("<BBBBBBBHB")
-
 
 def _log(text: str) -> None:
     print(f"autopilot: {text}", file=sys.stderr, flush=True)
@@ -57,16 +52,20 @@ class PeerState:
 
 def parse_output(text: str) -> Peer:
     """``HOST:PORT`` → ``(dotted IPv4, port)``; ValueError names the problem."""
-    host, sep, port = text.rpartition(":")
-    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"gcs.outputs: expected HOST:PORT, got {text!r}")
-    return resolve_ipv4(host or "127.0.0.1", int(port))
+    try:
+        host, port = parse_host_port(text)
+    except ValueError as exc:
+        raise ValueError(f"gcs.outputs: {exc}") from None
+    return resolve_ipv4(host, port)
 
 
-class GcsLink:
-    """The GCS endpoint: ``receive(budget)`` yields ``(message, peer)``, ``send(msg, peer | None)`` (None: every
-    output and live peer), ``gcs_alive(now, timeout)``; quacks like :class:`sitl_common.mavlink_wire.MavlinkSocket`
-    for the app's event loop (``fileno``, ``address``, ``close``)."""
+class GcsLink(MavlinkSocket):
+    """The GCS endpoint: the autopilot's MAVLink socket (:class:`sitl_common.mavlink_wire.MavlinkSocket`, the same
+    codec, framing and errno policy as the HIL socket) with a ground-station peer table.
+
+    ``receive(budget)`` yields ``(message, peer)`` (MAVLink 2 through the shared decoder, MAVLink 1 through
+    pymavlink), ``send(msg, peer | None)`` (None: every output and live peer), ``gcs_alive(now, timeout)``.
+    """
 
     def __init__(self, params: GcsParams, *, tlog: TlogWriter | None = None, log: Callable[[str], None] = _log,
                  clock: Callable[[], float] = time.monotonic, system_id: int = SYSTEM_ID,
@@ -77,40 +76,19 @@ class GcsLink:
         self.system_id, self.component_id = system_id, component_id
         self.on_send: Callable[[Any], None] | None = None  # sees every message sent (e.g. the Zenoh bridge)
         self.outputs: list[Peer] = list(dict.fromkeys(parse_output(o) for o in params.outputs))
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        encoder, decoder = FrameEncoder(system_id, component_id), DatagramDecoder(self._on_drop)
         try:
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        except OSError:
-            pass
-        try:
-            self.sock.bind((params.listen_host, params.listen_port))
+            super().__init__((params.listen_host, params.listen_port), encoder, decoder, tlog)
         except OSError as exc:
             if exc.errno != errno.EADDRINUSE or params.listen_port == 0:
-                self.sock.close()
                 raise
-            self.sock.bind((params.listen_host, 0))  # another vehicle has the port: take any, say which
-            log(f"warning: GCS port {params.listen_port} in use; listening on {self.sock.getsockname()[1]} instead")
-        self.sock.setblocking(False)
-        self.encoder = FrameEncoder(system_id, component_id)
+            super().__init__((params.listen_host, 0), encoder, decoder, tlog)  # another vehicle has the port
+            log(f"warning: GCS port {params.listen_port} in use; listening on {self.address[1]} instead")
         self.mav = self.encoder.mav
-        self.decoder = DatagramDecoder(self._on_drop)
-        self.tlog = tlog
         self.peers: OrderedDict[Peer, PeerState] = OrderedDict()
         self._v1: OrderedDict[Peer, mavlink2.MAVLink] = OrderedDict()
         self.last_gcs_heartbeat_s: float | None = None
-        self.counters = {"datagrams": 0, "frames": 0, "v1_frames": 0, "v1_bad": 0, "own_echo": 0, "send_errors": 0,
-                         "sent": 0, "peers_seen": 0}
-
-    # -- socket-like -------------------------------------------------------------------------------------
-    @property
-    def address(self) -> Peer:
-        return self.sock.getsockname()
-
-    def fileno(self) -> int:
-        return self.sock.fileno()
-
-    def close(self) -> None:
-        self.sock.close()
+        self.counters = {"v1_frames": 0, "v1_bad": 0, "own_echo": 0, "frames": 0, "sent": 0, "peers_seen": 0}
 
     # -- input -------------------------------------------------------------------------------------------
     def _on_drop(self, kind: str, detail: str) -> None:
@@ -135,18 +113,10 @@ class GcsLink:
         return good
 
     def receive(self, budget: int | None = None) -> Iterator[tuple[Any, Peer]]:
-        """Yield ``(message, peer)`` for up to ``min(budget, rx_budget)`` waiting datagrams (never blocks)."""
+        """Yield ``(message, peer)`` for up to ``min(budget, rx_budget)`` waiting datagrams (never blocks).
+        Our own stream looped back is dropped; GCS HEARTBEATs are consumed here (liveness), not routed."""
         n = self.params.rx_budget if budget is None else min(budget, self.params.rx_budget)
-        for _ in range(n):
-            try:
-                data, peer = self.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError as exc:  # ICMP errors surfaced on the socket: not a datagram
-                if exc.errno in (errno.ECONNREFUSED, errno.EHOSTUNREACH, errno.ENETUNREACH):
-                    continue
-                return
-            self.counters["datagrams"] += 1
+        for data, peer in self._datagrams(n):
             if data[:1] == b"\xfe":  # MAVLink 1 (a datagram starting with 0xFD is decoded as MAVLink 2)
                 msgs = self._decode_v1(peer, data)
             else:
@@ -201,34 +171,18 @@ class GcsLink:
         return list(dict.fromkeys([*self.outputs, *self.peers]))
 
     # -- output ------------------------------------------------------------------------------------------
-    def pack(self, msg: Any) -> bytes:
-        if isinstance(msg, RawMessage):
-            enc = self.encoder
-            payload = msg.payload.rstrip(b"\x00") or b"\x00"
-            head = _HEADER_V2.pack(0xFD, len(payload), 0, 0, enc.seq, enc.src_system, enc.src_component,
-                                   msg.msgid & 0xFFFF, msg.msgid >> 16)
-            enc.seq = (enc.seq + 1) & 0xFF
-            body = head[1:] + payload
-            return b"\xfd" + body + struct.pack("<H", crc_x25(body, msg.crc_extra))
-        return self.encoder.pack(msg)
-
     def send(self, msg: Any, peer: Peer | None = None) -> None:
         """Send to ``peer``, or (None) to every output and live peer. Errors are counted, never raised."""
-        frame = self.pack(msg)
-        for dest in ([peer] if peer is not None else self.destinations()):
-            try:
-                self.sock.sendto(frame, dest)
-                self.counters["sent"] += 1
-            except OSError:
-                self.counters["send_errors"] += 1
-        if self.tlog is not None:
-            self.tlog.write(frame)
+        frame = self.encoder.pack(msg)
+        self.counters["sent"] += self.send_frame_to(frame, [peer] if peer is not None else self.destinations())
         if self.on_send is not None:
             self.on_send(msg)
 
     def stats(self) -> dict:
-        return {**self.counters, "drops": dict(self.decoder.drops), "peers": [f"{h}:{p}" for h, p in self.peers],
-                "outputs": [f"{h}:{p}" for h, p in self.outputs], "address": f"{self.address[0]}:{self.address[1]}"}
+        return {**self.counters, "datagrams": self.datagrams, "send_errors": self.send_errors,
+                "recv_errors": self.recv_errors, "drops": dict(self.decoder.drops),
+                "peers": [f"{h}:{p}" for h, p in self.peers], "outputs": [f"{h}:{p}" for h, p in self.outputs],
+                "address": f"{self.address[0]}:{self.address[1]}"}
 
 
 # ==================================================================================================== wiring
@@ -307,8 +261,9 @@ class GroundStationLink:
     handles = frozenset()
 
     def __init__(self, config: AutopilotConfig, router: Any, vehicle: VehicleFn, *, store: ParamStore | None = None,
-                 tlog: TlogWriter | None = None, log: Callable[[str], None] = _log,
-                 status: Callable[[], dict] | None = None, clock: Callable[[], float] = time.monotonic):
+                 mission: MissionExecutor | None = None, tlog: TlogWriter | None = None,
+                 log: Callable[[str], None] = _log, status: Callable[[], dict] | None = None,
+                 clock: Callable[[], float] = time.monotonic):
         self.config = config
         self.vehicle = vehicle
         self._clock = clock
@@ -317,8 +272,8 @@ class GroundStationLink:
         self.store = store if store is not None else ParamStore(config)
         self.store.on_change = self._on_param_change
         self.params = ParamService(send, mav, self.store)
-        self.missions = MissionService(send, mav, on_set_current=self._on_set_current,
-                                       on_mission_changed=self._on_mission_changed)
+        self.missions = MissionService(send, mav, mission, set_current=self._on_set_current,
+                                       mission_mode=self._mission_mode)
         self.commands = CommandService(send, mav)
         self._status = status
         self.telemetry = TelemetryService(send, mav, config.gcs.rates, self.snapshot,
@@ -356,27 +311,21 @@ class GroundStationLink:
             self._snap_key, self._snap = key, v.snapshot()
         return self._snap
 
-    def after_tick(self) -> None:
+    def after_tick(self, events=(), reached=()) -> None:
         """Forward the tick's events (STATUSTEXT, MISSION_ITEM_REACHED) and mission progress (MISSION_CURRENT)."""
-        v = self.vehicle()
-        if v is None:
-            return
-        events, reached = v.drain_events()
         if events or reached:
             self.telemetry.publish_events(events, reached)
-        sp = v.setpoint
-        if sp is not None:
-            self.missions.update_progress(sp.mission.current_seq, sp.mission.state,
-                                          1 if sp.mode is FlightMode.MISSION else 0)
+        self.missions.announce_progress()
 
-    def _on_mission_changed(self, mission) -> None:
+    def _mission_mode(self) -> int:
         v = self.vehicle()
-        if v is not None:
-            v.commander.take_mission(mission)
+        return int(v is not None and v.commander.mode is FlightMode.MISSION)
 
     def _on_set_current(self, seq: int) -> bool:
         v = self.vehicle()
-        return v is not None and v.commander.set_mission_current(seq) == M.MAV_RESULT_ACCEPTED
+        if v is None:
+            return self.missions.executor.set_current(seq)
+        return v.commander.set_mission_current(seq) == M.MAV_RESULT_ACCEPTED
 
     def _on_param_change(self, new_config: AutopilotConfig, spec: ParamSpec) -> None:
         if not spec.live:

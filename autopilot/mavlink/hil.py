@@ -35,6 +35,7 @@ import numpy as np
 
 from autopilot.config import HilParams
 from autopilot.control.types import Measurement
+from autopilot.vehicle.vehicle import GpsFix
 from sitl_common.hil_contract import ATTITUDE, HEARTBEAT, HIL_ACTUATOR_CONTROLS, HIL_GPS, HIL_SENSOR, ODOMETRY
 from sitl_common.mavlink_wire import MAGIC_V2, FrameEncoder, Layout, Peer, layout, mavlink
 
@@ -64,11 +65,13 @@ assert (HIL_ACTUATOR_CONTROLS.index("flags"), HIL_ACTUATOR_CONTROLS.index("contr
 
 @dataclass
 class HilSample:
-    """One control tick's inputs. ``measurement`` is None when the sample was rejected (see ``rejected``)."""
+    """One control tick's inputs. ``measurement`` is None when the sample was rejected (see ``rejected``);
+    ``gps`` is the GPS fix (HIL_GPS) that arrived with this tick, if one did."""
 
     time_usec: int
     measurement: Measurement | None
     rejected: str | None = None
+    gps: GpsFix | None = None
 
 
 @dataclass
@@ -96,6 +99,25 @@ def _finite(values: tuple[float, ...]) -> bool:
     """Every value finite? (A finite sum proves it at C speed; only a non-finite sum is checked one by one,
     since finite values can overflow.)"""
     return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+
+
+_GPS = {name: HIL_GPS.index(name) for name in ("time_usec", "lat", "lon", "alt", "eph", "epv", "vel", "vn", "ve", "vd",
+                                                "cog", "fix_type", "satellites_visible")}
+_UINT16_MAX = 0xFFFF
+
+
+def gps_fix_from_hil_gps(wire: tuple) -> GpsFix:
+    """A HIL_GPS wire tuple (the plant's GPS solution) → :class:`GpsFix` (UINT16_MAX fields → NaN)."""
+    def get(name: str):
+        return wire[_GPS[name]]
+
+    def cm(v: int) -> float:
+        return math.nan if v == _UINT16_MAX else v / 100.0
+    return GpsFix(t_s=get("time_usec") * 1e-6, lat_deg=get("lat") * 1e-7, lon_deg=get("lon") * 1e-7,
+                  alt_amsl_m=get("alt") * 1e-3, fix_type=int(get("fix_type")),
+                  satellites=int(get("satellites_visible")), eph_m=cm(get("eph")), epv_m=cm(get("epv")),
+                  velocity_ned_mps=(get("vn") / 100.0, get("ve") / 100.0, get("vd") / 100.0),
+                  ground_speed_mps=cm(get("vel")), course_deg=cm(get("cog")))
 
 
 def controls_from_speeds(motor_speeds_rad_s, omega_max_rad_s: float) -> tuple[list[float], int]:
@@ -139,7 +161,7 @@ class HilLink:
         self.non_finite_commands = 0
         self.ticks = 0
         self.resets = 0
-        self.gps: Any = None  # latest HIL_GPS message object (the vehicle's GPS fix, GCS telemetry)
+        self._gps: GpsFix | None = None  # a HIL_GPS fix not yet handed over with a sample
         self.heartbeats = 0
         self._attitude: tuple | None = None  # wire tuples of the latest ATTITUDE and ODOMETRY
         self._odometry: tuple | None = None
@@ -164,7 +186,7 @@ class HilLink:
         elif lay is ODOMETRY:
             self._odometry = lay.unpack(frame)
         elif lay is HIL_GPS:
-            self.gps = lay.message(frame)  # 10 Hz: the vehicle and the GCS telemetry take message objects
+            self._gps = gps_fix_from_hil_gps(lay.unpack(frame))
         elif lay is not HEARTBEAT:
             self._count_ignored("unhandled_type", f"{lay.name} on the HIL link")
 
@@ -296,7 +318,8 @@ class HilLink:
             return self._reject(t_us, "non_finite", "non-finite measurement rejected (not flown)")
         meas = Measurement(t_s=t_us * 1e-6, position_ned_m=values[0:3], euler_rad=values[3:6],
                            gyro_rad_s=values[6:9], accel_mps2=values[9:12])  # float tuples (per-tick message)
-        return HilSample(t_us, meas)
+        gps, self._gps = self._gps, None
+        return HilSample(t_us, meas, gps=gps)
 
     # --- bookkeeping --------------------------------------------------------------------------------------
     def _reject(self, t_us: int, kind: str, text: str) -> HilSample:
@@ -319,5 +342,5 @@ class HilLink:
                 "heartbeats": self.heartbeats}
 
 
-__all__ = ["HilLink", "HilSample", "Actuation", "HilClient", "REJECT_KINDS", "IGNORE_KINDS",
+__all__ = ["HilLink", "HilSample", "Actuation", "HilClient", "REJECT_KINDS", "IGNORE_KINDS", "gps_fix_from_hil_gps",
            "controls_from_speeds", "FLAG_LOCKSTEP", "MODE_FLAG_ARMED", "MODE_FLAG_CUSTOM", "CONNECT_HEARTBEAT_S"]

@@ -20,7 +20,7 @@ from typing import Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.service import Peer, SendFn, addressed_to_us
-from autopilot.vehicle.mission import (GLOBAL_FRAMES, NAN, Mission, MissionItem, MissionResult, MissionState,
+from autopilot.vehicle.mission import (GLOBAL_FRAMES, NAN, Mission, MissionExecutor, MissionItem, MissionResult,
                                        validate_item, validate_mission)
 
 log = logging.getLogger(__name__)
@@ -68,10 +68,6 @@ def mission_current_msg(mav, seq: int, total: int, state: int, mode: int = 0):
     return mav.mission_current_encode(seq, total, state, mode)
 
 
-def mission_item_reached_msg(mav, seq: int):
-    return mav.mission_item_reached_encode(seq)
-
-
 @dataclass
 class _Upload:
     peer: Peer
@@ -84,33 +80,33 @@ class _Upload:
 
 
 class MissionService:
-    """The mission protocol for one mission store (``self.mission``).
+    """The mission protocol, an adapter of the vehicle's :class:`~autopilot.vehicle.mission.MissionExecutor`.
 
-    ``on_mission_changed(mission)`` fires after an accepted upload or a clear; ``on_set_current(seq)``
-    (the commander) may veto MISSION_SET_CURRENT by returning False. The app reports progress with
-    :meth:`update_progress` (MISSION_CURRENT is broadcast on change) and streams :meth:`current_message`.
+    A complete, valid upload (or a clear) is handed to ``executor.replace``; downloads and MISSION_CURRENT read
+    the executor, which the Mission mode advances — the service keeps no mission state of its own beyond the
+    upload in progress. ``set_current(seq) -> bool`` (the commander's, which may also re-target a flying
+    mission) serves MISSION_SET_CURRENT; ``mission_mode()`` gives MISSION_CURRENT.mission_mode (1 while the
+    vehicle is in Mission mode). MISSION_CURRENT is broadcast whenever it changes (:meth:`poll`) and streamed
+    (:meth:`current_message`).
     """
 
     handles = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
                          "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL",
                          "MISSION_SET_CURRENT"})
 
-    def __init__(self, send: SendFn, mav, *, max_items: int = 500, mission: Mission | None = None,
-                 on_mission_changed: Callable[[Mission], None] | None = None,
-                 on_set_current: Callable[[int], "bool | None"] | None = None,
+    def __init__(self, send: SendFn, mav, executor: MissionExecutor | None = None, *, max_items: int = 500,
+                 set_current: Callable[[int], bool] | None = None, mission_mode: Callable[[], int] | None = None,
                  item_timeout_s: float = 0.25, retries: int = 5, ack_replay_s: float = 3.0):
         self._send = send
         self.mav = mav
         self.max_items = max_items
-        self.mission = mission if mission is not None else Mission()
-        self.on_mission_changed = on_mission_changed
-        self.on_set_current = on_set_current
+        self.executor = executor if executor is not None else MissionExecutor()
+        self._set_current = set_current or self.executor.set_current
+        self._mission_mode = mission_mode or (lambda: 0)
         self.item_timeout_s = item_timeout_s
         self.retries = retries
         self.ack_replay_s = ack_replay_s
-        self.current_seq = 0
-        self.state: MissionState | None = None  # None: derived (NO_MISSION / NOT_STARTED)
-        self.mode = 0
+        self._announced: tuple | None = None  # the MISSION_CURRENT content last broadcast
         self._upload: _Upload | None = None
         self._last_upload: tuple[Peer, int, int, float] | None = None  # peer, count, result, time
         self._now_s = 0.0
@@ -119,30 +115,28 @@ class MissionService:
     # -- app-facing ------------------------------------------------------------------------------
 
     @property
-    def uploading(self) -> bool:
-        return self._upload is not None
+    def mission(self) -> Mission:
+        return self.executor.mission
 
-    def mission_state(self) -> MissionState:
-        if self.state is not None:
-            return self.state
-        return MissionState.NO_MISSION if not self.mission.items else MissionState.NOT_STARTED
+    def _current(self) -> tuple[int, int, int, int]:
+        ex = self.executor
+        return (ex.current, len(ex), int(ex.state), int(self._mission_mode()))
 
     def current_message(self):
-        return mission_current_msg(self.mav, self.current_seq, len(self.mission), self.mission_state(), self.mode)
+        return mission_current_msg(self.mav, *self._current())
 
-    def update_progress(self, seq: int, state: MissionState | None = None, mode: int | None = None) -> None:
-        """Commander progress; MISSION_CURRENT is broadcast when anything changed."""
-        new = (seq, state, self.mode if mode is None else mode)
-        if new != (self.current_seq, self.state, self.mode):
-            self.current_seq, self.state, self.mode = new
-            self._send(self.current_message(), None)
+    def announce_progress(self) -> None:
+        """Broadcast MISSION_CURRENT if it changed since it was last broadcast."""
+        now = self._current()
+        if now != self._announced:
+            self._announced = now
+            self._send(mission_current_msg(self.mav, *now), None)
 
     def set_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT: MISSION_CURRENT on success, else STATUSTEXT."""
-        ok = 0 <= seq < len(self.mission) and (self.on_set_current is None or self.on_set_current(seq) is not False)
+        ok = 0 <= seq < len(self.mission) and self._set_current(seq)
         if ok:
-            self.current_seq = seq
-            self._send(self.current_message(), None)
+            self.announce_progress()
         else:
             text = f"Mission: cannot set current item {seq} ({len(self.mission)} items)"
             self._send(self.mav.statustext_encode(mavlink2.MAV_SEVERITY_WARNING, text.encode()[:50]), None)
@@ -159,11 +153,7 @@ class MissionService:
         up.deadline_s = self._now_s + self.item_timeout_s
 
     def _replace(self, mission: Mission) -> None:
-        self.mission = mission
-        self.current_seq = 0
-        self.state = None
-        if self.on_mission_changed is not None:
-            self.on_mission_changed(mission)
+        self.executor.replace(mission)  # MISSION_CURRENT follows at the next poll, after the final ACK
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
         if not addressed_to_us(msg):
@@ -183,7 +173,7 @@ class MissionService:
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             if mission_type == TYPE_MISSION and 0 <= msg.seq < len(self.mission):
                 item = self.mission.items[msg.seq]
-                self._send(item_message(self.mav, item, *target, current=item.seq == self.current_seq,
+                self._send(item_message(self.mav, item, *target, current=item.seq == self.executor.current,
                                         int_form=kind == "MISSION_REQUEST_INT"), peer)
             else:
                 self._ack(peer, target, MissionResult.INVALID_SEQUENCE, mission_type)
@@ -273,6 +263,7 @@ class MissionService:
 
     def poll(self, now_s: float) -> None:
         self._now_s = now_s
+        self.announce_progress()
         up = self._upload
         if up is None or now_s < up.deadline_s:
             return
@@ -297,5 +288,4 @@ class MissionService:
         return mavlink2.MAV_RESULT_ACCEPTED if self.set_current(int(seq)) else mavlink2.MAV_RESULT_DENIED
 
 
-__all__ = ["MissionService", "item_from_message", "item_message", "mission_current_msg",
-           "mission_item_reached_msg", "INT32_MAX"]
+__all__ = ["MissionService", "item_from_message", "item_message", "mission_current_msg", "INT32_MAX"]

@@ -31,6 +31,7 @@ from autopilot.mavlink.service import PROTOCOL_CAPABILITIES, SYSTEM_ID, Peer, Se
 from autopilot.telemetry.schema import quaternion_wxyz
 from autopilot.vehicle.modes import FlightMode, base_mode
 from autopilot.vehicle.vehicle import GpsFix, VehicleSnapshot
+from sitl_common.mavlink_wire import RawMessage
 
 M = mavlink2
 MIN_INTERVAL_S = 0.01  #: fastest stream: one message per 10 ms control tick
@@ -340,17 +341,6 @@ def autopilot_version(mav, system_id: int = SYSTEM_ID):
                                         0, 0, system_id, [0] * 18)
 
 
-class RawMessage:
-    """A message pymavlink's dialect does not have, given by id, CRC_EXTRA and packed payload (the GCS link packs
-    it like any other)."""
-
-    def __init__(self, name: str, msgid: int, crc_extra: int, payload: bytes):
-        self.name, self.msgid, self.crc_extra, self.payload = name, msgid, crc_extra, payload
-
-    def get_type(self) -> str:
-        return self.name
-
-
 def protocol_version() -> RawMessage:
     """PROTOCOL_VERSION (id 300): version 200, min 100, max 200; spec/library hashes unknown (zeros)."""
     payload = struct.pack("<HHH8s8s", 200, 100, 200, bytes(8), bytes(8))
@@ -503,16 +493,6 @@ _BUILDERS: dict[str, Callable] = {
 }
 
 
-def gps_fix_from_hil_gps(msg, t_s: float) -> GpsFix:
-    """HIL_GPS (the plant's) → :class:`GpsFix` (UINT16_MAX / 0 fields → NaN)."""
-    def cm(v: int) -> float:
-        return math.nan if v == UINT16_MAX else v / 100.0
-    return GpsFix(t_s=t_s, lat_deg=msg.lat * 1e-7, lon_deg=msg.lon * 1e-7, alt_amsl_m=msg.alt * 1e-3,
-                  fix_type=int(msg.fix_type), satellites=int(msg.satellites_visible), eph_m=cm(msg.eph),
-                  epv_m=cm(msg.epv), velocity_ned_mps=(msg.vn / 100.0, msg.ve / 100.0, msg.vd / 100.0),
-                  ground_speed_mps=cm(msg.vel), course_deg=cm(msg.cog))
-
-
 __all__ = ["STREAMS", "STREAM_BY_ID", "Stream", "StreamScheduler", "TelemetryService", "RawMessage",
            "protocol_version", "autopilot_version", "heartbeat", "sys_status", "battery_status", "wind_cov",
-           "statustext", "gps_fix_from_hil_gps", "MIN_INTERVAL_S", "PROTOCOL_VERSION_ID"]
+           "statustext", "MIN_INTERVAL_S", "PROTOCOL_VERSION_ID"]

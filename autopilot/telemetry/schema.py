@@ -59,23 +59,6 @@ def quaternion_wxyz(euler_rad) -> list[float]:
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 
 
-def estimate_wind_ned(disturbance_mps2, velocity_ned_mps, *, mass_kg: float, drag_coeff, drag_area_m2,
-                      air_density_kgm3: float) -> np.ndarray:
-    """Wind the vehicle feels, m/s NED, by inverting the drag model eq 22 per axis.
-
-    The observer's translational disturbance estimate z3 (m/s²) is δ/m_u by eqs 19–21, so δ = m_u·z3 and
-    eq 22, δ = −½ρBA(ḋ − v_w)|ḋ − v_w|, gives v_w = ḋ + sign(δ)·√(2|δ| / (ρBA)) with ḋ the observer's
-    velocity estimate z2. Everything else in the estimate is read as wind: the z axis also carries the
-    thrust error of the nominal mass m_u ≠ m (docs/zenoh.md).
-    """
-    wind = []
-    for d, v, b, a in zip(np.asarray(disturbance_mps2, float).tolist(), np.asarray(velocity_ned_mps, float).tolist(),
-                          drag_coeff, drag_area_m2):
-        delta_n = mass_kg * d
-        wind.append(v + math.copysign(math.sqrt(abs(delta_n) / (0.5 * air_density_kgm3 * b * a)), delta_n))
-    return np.array(wind)
-
-
 def _distribution(d: Mapping[str, Any] | None) -> dict[str, float | None] | None:
     """A latency distribution (``autopilot.timing.distribution``) with NaN → None."""
     if d is None:
@@ -136,21 +119,17 @@ def controller(t: float, command: Command, name: str | None = None) -> dict:
             "desired_roll_rad": float(d.desired_roll_rad), "desired_pitch_rad": float(d.desired_pitch_rad)}
 
 
-def wind(t: float, diagnostics: ControllerDiagnostics, vehicle) -> dict:
-    """Estimated wind (eq 22 inverted, :func:`estimate_wind_ned`) from the observer's disturbance estimate.
-
-    ``vehicle`` is the autopilot's :class:`autopilot.config.VehicleModel` (mass_kg, drag_coeff,
-    drag_area_m2, air_density_kgm3). ``direction_from_deg``: where the horizontal wind blows from,
-    clockwise from north (meteorological).
-    """
-    dist = _vec(diagnostics.z3, 6)[:3]
-    w = estimate_wind_ned(dist, _vec(diagnostics.z2, 6)[:3], mass_kg=vehicle.mass_kg,
-                          drag_coeff=vehicle.drag_coeff, drag_area_m2=vehicle.drag_area_m2,
-                          air_density_kgm3=vehicle.air_density_kgm3).tolist()
+def wind(t: float, wind_ned_mps, disturbance_ned_mps2=None) -> dict:
+    """The vehicle's wind estimate (:class:`autopilot.vehicle.wind.WindEstimator`: eq 22 inverted on the drag part
+    of the observers' disturbance, the same estimate WIND_COV carries) and the translational disturbance z3 it
+    came from. ``direction_from_deg``: where the horizontal wind blows from, clockwise from north
+    (meteorological). Published only while the estimate exists (flying closed loop in the air)."""
+    w = _vec(wind_ned_mps, 3)
     return {**_head("wind", t), "wind_ned_mps": w, "speed_mps": math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2),
             "horizontal_speed_mps": math.hypot(w[0], w[1]),
             "direction_from_deg": math.degrees(math.atan2(-w[1], -w[0])) % 360.0,
-            "disturbance_ned_mps2": dist, "method": "eq22-drag-inversion"}
+            "disturbance_ned_mps2": None if disturbance_ned_mps2 is None else _vec(disturbance_ned_mps2)[:3],
+            "method": "vehicle-wind-estimate"}
 
 
 def timing(t: float, summary: Mapping[str, Any], *, rate_hz: float | None = None,
@@ -238,7 +217,7 @@ SCHEMAS: dict[str, dict] = {
     "wind": _topic_schema("wind", {"wind_ned_mps": _arr(3), "speed_mps": {"type": "number", "minimum": 0},
                                    "horizontal_speed_mps": {"type": "number", "minimum": 0},
                                    "direction_from_deg": {"type": "number", "minimum": 0},
-                                   "disturbance_ned_mps2": _arr(3), "method": {"type": "string"}}),
+                                   "disturbance_ned_mps2": _arr(3, nullable=True), "method": {"type": "string"}}),
     "timing": {**_topic_schema("timing", {"ticks": _INT, "rate_hz": _NULL_NUM, "deadline_misses": _NULL_INT,
                                           "telemetry": {"type": ["object", "null"],
                                                         "additionalProperties": _INT}},
@@ -326,7 +305,7 @@ def validate(payload: Any, topic: str | None = None) -> None:
 
 __all__ = ["SCHEMA_VERSION", "TOPICS", "MAVLINK_PREFIX", "SCHEMAS", "SchemaError", "schema_id", "validate",
            "state", "attitude", "position", "estimator", "controller", "wind", "timing", "status", "mavlink",
-           "mavlink_topic", "quaternion_wxyz", "estimate_wind_ned"]
+           "mavlink_topic", "quaternion_wxyz"]
 
 
 if __name__ == "__main__":

@@ -337,9 +337,9 @@ _OBSERVERS = {"fxteso-asmc": "fxteso", "asmc-nodc": "fxteso", "neso-asmc": "neso
 
 
 class TickTelemetry:
-    """A ``FlightCore`` listener: after each tick's reply, publishes the topics that are due.
+    """A :class:`autopilot.core.VehicleCore` listener: after each tick's reply, publishes the topics that are due.
 
-    ``rec`` is the app's TickRecord (t_us, armed, reference, measurement, command). ``status()``
+    ``rec`` is the core's TickRecord (t_us, armed, reference, measurement, command, wind estimate). ``status()``
     (optional) returns the keyword arguments of :func:`schema.status`; by default mode is the run's
     scenario. Payloads are built only for due topics, so a tick costs a few dict look-ups otherwise.
     """
@@ -373,8 +373,9 @@ class TickTelemetry:
                 b.publish("estimator", schema.estimator(t, diag, self.observer))
             if b.due("controller"):
                 b.publish("controller", schema.controller(t, cmd, self.controller_name))
-            if b.due("wind"):
-                b.publish("wind", schema.wind(t, diag, self.vehicle))
+        wind = rec.wind_ned_mps
+        if wind is not None and b.due("wind"):  # the vehicle's one estimate, only while it has one (in the air)
+            b.publish("wind", schema.wind(t, wind, diag.z3[:3] if diag is not None else None))
         if b.due("status"):
             b.publish("status", schema.status(t, **{"controller": self.controller_name, **self.status()}))
         if self.timer is not None and b.due("timing") and self.timer.ticks:

@@ -19,6 +19,7 @@ from autopilot.mavlink import standard_modes as sm
 from autopilot.config import GcsParams
 from autopilot.mavlink.gcs import GcsLink
 from autopilot.mavlink.telemetry import RawMessage
+from autopilot.telemetry import schema
 from sitl_common.mavlink_wire import FrameEncoder
 
 DEV = {435: development.MAVLink_available_modes_message, 436: development.MAVLink_current_mode_message,
@@ -118,6 +119,12 @@ def test_raw_message_is_byte_identical_to_the_fast_frame():
     assert msg.payload.rstrip(b"\x00") == frame[10:10 + frame[1]]
     cur = sm.current_mode_message(sm.custom_mode(6))
     assert cur.get_type() == "CURRENT_MODE"
+    # the Zenoh bridge's MAVLink mirror publishes every sent message: a raw one must convert like the others
+    payload = schema.mavlink(1.5, msg)
+    schema.validate(payload, "mavlink/AVAILABLE_MODES")
+    assert payload["fields"]["mode_index"] == 2 and payload["fields"]["mode_name"] == ""
+    assert schema.mavlink(1.5, cur)["fields"] == {"custom_mode": sm.custom_mode(6), "intended_custom_mode": 0,
+                                                    "standard_mode": 0}
     assert sm.parse_frame(sm.current_mode_frame(FrameEncoder(1, 1), sm.custom_mode(6))).standard_mode == 0
 
 

@@ -14,8 +14,9 @@ field lists below, and checks them against pymavlink's development dialect when 
 
 - :func:`available_modes_payload` / :func:`current_mode_payload` — wire tuples for ``FrameEncoder.frame``;
 - :func:`available_modes_frame` / :func:`current_mode_frame` — whole frames (fast path of the codec);
-- :func:`available_modes_message` / :func:`current_mode_message` — ``RawMessage`` objects, what the GCS link's
-  ``pack()`` sends for ids outside the common dialect (as PROTOCOL_VERSION, telemetry.protocol_version);
+- :func:`available_modes_message` / :func:`current_mode_message` — :class:`DecodedRawMessage` objects: a
+  ``RawMessage`` (what the GCS link's ``pack()`` sends for ids outside the common dialect, as PROTOCOL_VERSION)
+  with a ``to_dict()``, so the Zenoh bridge's MAVLink mirror does not choke on it as it does on PROTOCOL_VERSION;
 - :func:`parse_frame` — a CRC-checked frame of one of these three ids → :class:`AvailableMode` / :class:`CurrentMode`
   / :class:`AvailableModesMonitor` (for ground-station tools and tests; ValueError names what is wrong).
 
@@ -33,6 +34,7 @@ import struct
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
+from autopilot.mavlink.telemetry import RawMessage
 from sitl_common.mavlink_wire import HEADER_V2, IFLAG_SIGNED, MAGIC_V2, SIGNATURE_LEN, FrameEncoder, crc_x25
 
 # --------------------------------------------------------------------------------------------- the messages
@@ -251,19 +253,26 @@ def monitor_frame(enc: FrameEncoder, seq: int) -> bytes:
     return enc.frame(LAYOUTS[AVAILABLE_MODES_MONITOR_ID], int(seq) & 0xFF)
 
 
-def available_modes_message(modes: Sequence[ModeInfo], index: int, **kwargs):
-    """AVAILABLE_MODES as a ``RawMessage`` (what the GCS link packs for ids outside the common dialect)."""
-    from autopilot.mavlink.telemetry import RawMessage  # the GCS link's existing raw-message type
+class DecodedRawMessage(RawMessage):
+    """A ``RawMessage`` (what the GCS link's ``pack()`` sends for ids outside the common dialect) that also has
+    ``to_dict()``, so the Zenoh bridge's MAVLink mirror (``schema.mavlink``) publishes it like any other message."""
 
-    return RawMessage("AVAILABLE_MODES", AVAILABLE_MODES_ID, LAYOUTS[AVAILABLE_MODES_ID].crc_extra,
-                      _AVAILABLE.pack(*available_modes_payload(modes, index, **kwargs)))
+    def __init__(self, spec: _Spec, values: tuple):
+        super().__init__(spec.name, spec.msgid, LAYOUTS[spec.msgid].crc_extra, spec.struct.pack(*values))
+        self._fields = {name: (v.rstrip(b"\x00").decode("ascii", "replace") if isinstance(v, bytes) else v)
+                        for (_, name, _), v in zip(spec.wire_fields, values)}
+
+    def to_dict(self) -> dict:
+        return {"mavpackettype": self.name, **self._fields}
+
+
+def available_modes_message(modes: Sequence[ModeInfo], index: int, **kwargs):
+    """AVAILABLE_MODES as a :class:`DecodedRawMessage` for the GCS link."""
+    return DecodedRawMessage(AVAILABLE_MODES, available_modes_payload(modes, index, **kwargs))
 
 
 def current_mode_message(custom: int, intended_custom: int = 0, modes: Sequence[ModeInfo] = PX4_MODES):
-    from autopilot.mavlink.telemetry import RawMessage
-
-    return RawMessage("CURRENT_MODE", CURRENT_MODE_ID, LAYOUTS[CURRENT_MODE_ID].crc_extra,
-                      _CURRENT.pack(*current_mode_payload(custom, intended_custom, modes)))
+    return DecodedRawMessage(CURRENT_MODE, current_mode_payload(custom, intended_custom, modes))
 
 
 # ---------------------------------------------------------------------------------------------------- parsing
@@ -323,5 +332,5 @@ __all__ = ["AVAILABLE_MODES_ID", "CURRENT_MODE_ID", "AVAILABLE_MODES_MONITOR_ID"
            "PROPERTY_ADVANCED", "PROPERTY_NOT_USER_SELECTABLE", "MODE_NAME_LEN", "SPECS", "LAYOUTS", "ModeInfo",
            "PX4_MODES", "custom_mode", "check_table", "mode_for_standard", "mode_for_custom", "requested_indices",
            "available_modes_payload", "current_mode_payload", "available_modes_frame", "current_mode_frame",
-           "monitor_frame", "available_modes_message", "current_mode_message", "AvailableMode", "CurrentMode",
+           "monitor_frame", "DecodedRawMessage", "available_modes_message", "current_mode_message", "AvailableMode", "CurrentMode",
            "AvailableModesMonitor", "parse_frame"]

@@ -112,17 +112,16 @@ class Airframe:
         self.gravity_mps2 = p.gravity_mps2
         self.omega_max_rad_s = p.omega_max_rad_s
         self.motor_time_constant_s = p.motor_time_constant_s
-        jxx, jyy, jzz = p.inertia_kgm2
-        self._inertia = (jxx, jyy, jzz)
+        c = self.constants = airframe_constants(p)
+        self._inertia = c.inertia_kgm2
         # drag eq 22 as force per (m/s)^2 per axis: 1/2 rho B_i A_i
-        self.drag_gain_n_per_mps2: Vec3 = tuple(0.5 * p.air_density_kgm3 * b * a  # type: ignore[assignment]
-                                                for b, a in zip(p.drag_coeff, p.drag_area_m2))
-        self._thrust_coeff = p.thrust_coeff
-        self._roll_pitch_arm = p.arm_length_m * _SIN_45 * p.thrust_coeff  # l sin(pi/4) C_T
-        self._moment_coeff = p.moment_coeff
+        self.drag_gain_n_per_mps2: Vec3 = c.drag_gain_n_per_mps2
+        self._thrust_coeff = c.thrust_coeff
+        self._roll_pitch_arm = c.roll_pitch_arm  # l sin(pi/4) C_T
+        self._moment_coeff = c.moment_coeff
         self._lag_cache: tuple[float, float, float] | None = None  # (dt, e^{-dt/2tau}, e^{-dt/tau})
         self._command_cache: tuple | None = None  # (command tuple, sanitised speeds, accelerations)
-        self._derivative = _make_derivative(p)
+        self._derivative = make_derivative(c)
 
     # -- construction and inputs --
 
@@ -150,19 +149,11 @@ class Airframe:
 
     def wrench(self, motor_speeds_rad_s: Sequence[float]) -> tuple[float, Vec3]:
         """Total thrust T (N, along -z_body) and body torques (N m) of four motor speeds, eqs 13-15."""
-        s1, s2, s3, s4 = (w * w for w in motor_speeds_rad_s)
-        thrust = self._thrust_coeff * (s1 + s2 + s3 + s4)
-        return thrust, (self._roll_pitch_arm * (s1 - s2 - s3 + s4),
-                        self._roll_pitch_arm * (s1 + s2 - s3 - s4),
-                        self._moment_coeff * (-s1 + s2 - s3 + s4))
+        return rotor_wrench(motor_speeds_rad_s, self.constants)
 
     def drag_force_ned(self, velocity_ned_mps: Sequence[float], wind_ned_mps: Sequence[float]) -> Vec3:
         """Drag eq 22 per inertial axis from the velocity relative to the wind, N."""
-        kx, ky, kz = self.drag_gain_n_per_mps2
-        ux = velocity_ned_mps[0] - wind_ned_mps[0]
-        uy = velocity_ned_mps[1] - wind_ned_mps[1]
-        uz = velocity_ned_mps[2] - wind_ned_mps[2]
-        return (-kx * ux * abs(ux), -ky * uy * abs(uy), -kz * uz * abs(uz))
+        return drag_force(velocity_ned_mps, wind_ned_mps, self.drag_gain_n_per_mps2)
 
     def acceleration_ned(self, state: AirframeState, wind_ned_mps: Sequence[float]) -> Vec3:
         """Instantaneous acceleration dv/dt (m/s^2, NED) at a state with its motor speeds; 0 while resting."""
@@ -196,8 +187,8 @@ class Airframe:
         if state.on_ground and not self._lifts_off(u_start[4], wind):
             return state._replace(motor_speeds_rad_s=end)
 
-        position, velocity, quaternion, omega = self._rk4(
-            state.position_ned_m, state.velocity_ned_mps + state.quaternion + state.omega_body_rad_s,
+        position, velocity, quaternion, omega = rk4_step(
+            self._derivative, state.position_ned_m, state.velocity_ned_mps + state.quaternion + state.omega_body_rad_s,
             u_start, u_half, u_end, dt)
         if position[2] >= GROUND_Z_M:  # touched down: rest level at z = 0, keep yaw
             return AirframeState((position[0], position[1], GROUND_Z_M), (0.0, 0.0, 0.0), yaw_only(quaternion),
@@ -218,10 +209,11 @@ class Airframe:
         wind = wind_ned_mps if type(wind_ned_mps) is tuple else _vec3(wind_ned_mps)
         speeds, accelerations = self._ideal_motors(motor_cmd_rad_s)
         u = wind + accelerations
+        rk4, f = rk4_step, self._derivative
         position = state.position_ned_m
         velocity, quaternion, omega = state.velocity_ned_mps, state.quaternion, state.omega_body_rad_s
         for done in range(1, steps + 1):
-            position, velocity, quaternion, omega = self._rk4(position, velocity + quaternion + omega, u, u, u, dt)
+            position, velocity, quaternion, omega = rk4(f, position, velocity + quaternion + omega, u, u, u, dt)
             if position[2] >= GROUND_Z_M:  # touched down: rest level at z = 0, keep yaw (as in step) ...
                 state = AirframeState((position[0], position[1], GROUND_Z_M), (0.0, 0.0, 0.0), yaw_only(quaternion),
                                       (0.0, 0.0, 0.0), speeds, True)
@@ -241,53 +233,9 @@ class Airframe:
             self._command_cache = (motor_cmd_rad_s, speeds, accelerations)
         return speeds, accelerations
 
-    def _rk4(self, position, rigid, u1, u2, u4, h):
-        """Classic RK4 on the rigid state (v, q, omega); position by RK4's own quadrature of dp/dt = v.
-
-        With dp/dt = v, the four RK4 slopes of p are the stage velocities, so
-        p' = p + h v + h^2/6 (k1_v + k2_v + k3_v) is exactly RK4 applied to p. q is renormalised.
-        Slopes k1..k4 are named a_*, b_*, c_*, d_* (unrolled on purpose: this runs 24 000 times per
-        simulated minute, and plain float locals are the fastest Python has).
-        """
-        f = self._derivative
-        h2 = 0.5 * h
-        vn, ve, vd, qw, qx, qy, qz, wx, wy, wz = rigid
-        a_vn, a_ve, a_vd, a_qw, a_qx, a_qy, a_qz, a_wx, a_wy, a_wz = f(vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, u1)
-        b_vn, b_ve, b_vd, b_qw, b_qx, b_qy, b_qz, b_wx, b_wy, b_wz = f(
-            vn + h2 * a_vn, ve + h2 * a_ve, vd + h2 * a_vd, qw + h2 * a_qw, qx + h2 * a_qx, qy + h2 * a_qy,
-            qz + h2 * a_qz, wx + h2 * a_wx, wy + h2 * a_wy, wz + h2 * a_wz, u2)
-        c_vn, c_ve, c_vd, c_qw, c_qx, c_qy, c_qz, c_wx, c_wy, c_wz = f(
-            vn + h2 * b_vn, ve + h2 * b_ve, vd + h2 * b_vd, qw + h2 * b_qw, qx + h2 * b_qx, qy + h2 * b_qy,
-            qz + h2 * b_qz, wx + h2 * b_wx, wy + h2 * b_wy, wz + h2 * b_wz, u2)
-        d_vn, d_ve, d_vd, d_qw, d_qx, d_qy, d_qz, d_wx, d_wy, d_wz = f(
-            vn + h * c_vn, ve + h * c_ve, vd + h * c_vd, qw + h * c_qw, qx + h * c_qx, qy + h * c_qy,
-            qz + h * c_qz, wx + h * c_wx, wy + h * c_wy, wz + h * c_wz, u4)
-        h6 = h / 6.0
-        hh6 = h * h6
-        px, py, pz = position
-        position = (px + h * vn + hh6 * (a_vn + b_vn + c_vn),
-                    py + h * ve + hh6 * (a_ve + b_ve + c_ve),
-                    pz + h * vd + hh6 * (a_vd + b_vd + c_vd))
-        velocity = (vn + h6 * (a_vn + 2.0 * (b_vn + c_vn) + d_vn),
-                    ve + h6 * (a_ve + 2.0 * (b_ve + c_ve) + d_ve),
-                    vd + h6 * (a_vd + 2.0 * (b_vd + c_vd) + d_vd))
-        qw += h6 * (a_qw + 2.0 * (b_qw + c_qw) + d_qw)
-        qx += h6 * (a_qx + 2.0 * (b_qx + c_qx) + d_qx)
-        qy += h6 * (a_qy + 2.0 * (b_qy + c_qy) + d_qy)
-        qz += h6 * (a_qz + 2.0 * (b_qz + c_qz) + d_qz)
-        inv_norm = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        quaternion = (qw * inv_norm, qx * inv_norm, qy * inv_norm, qz * inv_norm)
-        omega = (wx + h6 * (a_wx + 2.0 * (b_wx + c_wx) + d_wx),
-                 wy + h6 * (a_wy + 2.0 * (b_wy + c_wy) + d_wy),
-                 wz + h6 * (a_wz + 2.0 * (b_wz + c_wz) + d_wz))
-        return position, velocity, quaternion, omega
-
     def _accelerations(self, motor_speeds):
         """Held inputs of the derivative from motor speeds: (-2T/m, g - T/m, tau_x/Jxx, tau_y/Jyy, tau_z/Jzz)."""
-        thrust, (tx, ty, tz) = self.wrench(motor_speeds)
-        jxx, jyy, jzz = self._inertia
-        thrust_per_mass = thrust / self.mass_kg
-        return (-2.0 * thrust_per_mass, self.gravity_mps2 - thrust_per_mass, tx / jxx, ty / jyy, tz / jzz)
+        return held_accelerations(motor_speeds, self.constants)
 
     def _lifts_off(self, g_minus_t_per_m: float, wind) -> bool:
         """Resting level, the vehicle lifts off when the net vertical force points up: T > m g + drag_z."""
@@ -303,16 +251,112 @@ class Airframe:
         return cache[1], cache[2]
 
 
-def _make_derivative(p: AirframeParams):
+# --- the equations, shared with the batch engine -----------------------------------------------------
+# Plain arithmetic only, so every function below also runs on numpy arrays of N airframes element by element
+# (sitl_plant/batch.py) and gives the same floats as here.
+
+
+class AirframeConstants(NamedTuple):
+    """What eqs 7-15 and 22 need from :class:`AirframeParams`, derived once (floats, or (N,) arrays per field)."""
+
+    mass_kg: float
+    gravity_mps2: float
+    inertia_kgm2: Vec3  # Jxx, Jyy, Jzz
+    thrust_coeff: float  # C_T
+    roll_pitch_arm: float  # l sin(pi/4) C_T
+    moment_coeff: float  # C_tau
+    drag_gain_n_per_mps2: Vec3  # 1/2 rho B_i A_i, eq 22
+    neg_drag_per_kg: Vec3  # -1/2 rho B_i A_i / m
+    gyroscopic: Vec3  # (Jyy - Jzz)/Jxx, (Jzz - Jxx)/Jyy, (Jxx - Jyy)/Jzz, eq 11
+
+
+def airframe_constants(p: AirframeParams) -> AirframeConstants:
+    jxx, jyy, jzz = p.inertia_kgm2
+    return AirframeConstants(
+        mass_kg=p.mass_kg, gravity_mps2=p.gravity_mps2, inertia_kgm2=(jxx, jyy, jzz), thrust_coeff=p.thrust_coeff,
+        roll_pitch_arm=p.arm_length_m * _SIN_45 * p.thrust_coeff, moment_coeff=p.moment_coeff,
+        drag_gain_n_per_mps2=tuple(0.5 * p.air_density_kgm3 * b * a  # type: ignore[arg-type]
+                                   for b, a in zip(p.drag_coeff, p.drag_area_m2)),
+        neg_drag_per_kg=tuple(-0.5 * p.air_density_kgm3 * b * a / p.mass_kg  # type: ignore[arg-type]
+                              for b, a in zip(p.drag_coeff, p.drag_area_m2)),
+        gyroscopic=((jyy - jzz) / jxx, (jzz - jxx) / jyy, (jxx - jyy) / jzz))
+
+
+def rotor_wrench(motor_speeds_rad_s, c: AirframeConstants):
+    """Total thrust T (N, along -z_body) and body torques (N m) of four motor speeds, eqs 13-15."""
+    s1, s2, s3, s4 = (w * w for w in motor_speeds_rad_s)
+    arm = c.roll_pitch_arm
+    return c.thrust_coeff * (s1 + s2 + s3 + s4), (arm * (s1 - s2 - s3 + s4), arm * (s1 + s2 - s3 - s4),
+                                                  c.moment_coeff * (-s1 + s2 - s3 + s4))
+
+
+def held_accelerations(motor_speeds_rad_s, c: AirframeConstants):
+    """Held inputs of the derivative from motor speeds: (-2T/m, g - T/m, tau_x/Jxx, tau_y/Jyy, tau_z/Jzz)."""
+    thrust, (tx, ty, tz) = rotor_wrench(motor_speeds_rad_s, c)
+    jxx, jyy, jzz = c.inertia_kgm2
+    thrust_per_mass = thrust / c.mass_kg
+    return (-2.0 * thrust_per_mass, c.gravity_mps2 - thrust_per_mass, tx / jxx, ty / jyy, tz / jzz)
+
+
+def drag_force(velocity_ned_mps, wind_ned_mps, drag_gain_n_per_mps2):
+    """Drag eq 22 per inertial axis from the velocity relative to the wind, N."""
+    kx, ky, kz = drag_gain_n_per_mps2
+    ux = velocity_ned_mps[0] - wind_ned_mps[0]
+    uy = velocity_ned_mps[1] - wind_ned_mps[1]
+    uz = velocity_ned_mps[2] - wind_ned_mps[2]
+    return (-kx * ux * abs(ux), -ky * uy * abs(uy), -kz * uz * abs(uz))
+
+
+def rk4_step(f, position, rigid, u1, u2, u4, h, sqrt=math.sqrt):
+    """Classic RK4 on the rigid state (v, q, omega); position by RK4's own quadrature of dp/dt = v.
+
+    With dp/dt = v, the four RK4 slopes of p are the stage velocities, so
+    p' = p + h v + h^2/6 (k1_v + k2_v + k3_v) is exactly RK4 applied to p. q is renormalised.
+    Slopes k1..k4 are named a_*, b_*, c_*, d_* (unrolled on purpose: this runs 24 000 times per
+    simulated minute, and plain float locals are the fastest Python has).
+    """
+    h2 = 0.5 * h
+    vn, ve, vd, qw, qx, qy, qz, wx, wy, wz = rigid
+    a_vn, a_ve, a_vd, a_qw, a_qx, a_qy, a_qz, a_wx, a_wy, a_wz = f(vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, u1)
+    b_vn, b_ve, b_vd, b_qw, b_qx, b_qy, b_qz, b_wx, b_wy, b_wz = f(
+        vn + h2 * a_vn, ve + h2 * a_ve, vd + h2 * a_vd, qw + h2 * a_qw, qx + h2 * a_qx, qy + h2 * a_qy,
+        qz + h2 * a_qz, wx + h2 * a_wx, wy + h2 * a_wy, wz + h2 * a_wz, u2)
+    c_vn, c_ve, c_vd, c_qw, c_qx, c_qy, c_qz, c_wx, c_wy, c_wz = f(
+        vn + h2 * b_vn, ve + h2 * b_ve, vd + h2 * b_vd, qw + h2 * b_qw, qx + h2 * b_qx, qy + h2 * b_qy,
+        qz + h2 * b_qz, wx + h2 * b_wx, wy + h2 * b_wy, wz + h2 * b_wz, u2)
+    d_vn, d_ve, d_vd, d_qw, d_qx, d_qy, d_qz, d_wx, d_wy, d_wz = f(
+        vn + h * c_vn, ve + h * c_ve, vd + h * c_vd, qw + h * c_qw, qx + h * c_qx, qy + h * c_qy,
+        qz + h * c_qz, wx + h * c_wx, wy + h * c_wy, wz + h * c_wz, u4)
+    h6 = h / 6.0
+    hh6 = h * h6
+    px, py, pz = position
+    position = (px + h * vn + hh6 * (a_vn + b_vn + c_vn),
+                py + h * ve + hh6 * (a_ve + b_ve + c_ve),
+                pz + h * vd + hh6 * (a_vd + b_vd + c_vd))
+    velocity = (vn + h6 * (a_vn + 2.0 * (b_vn + c_vn) + d_vn),
+                ve + h6 * (a_ve + 2.0 * (b_ve + c_ve) + d_ve),
+                vd + h6 * (a_vd + 2.0 * (b_vd + c_vd) + d_vd))
+    qw = qw + h6 * (a_qw + 2.0 * (b_qw + c_qw) + d_qw)
+    qx = qx + h6 * (a_qx + 2.0 * (b_qx + c_qx) + d_qx)
+    qy = qy + h6 * (a_qy + 2.0 * (b_qy + c_qy) + d_qy)
+    qz = qz + h6 * (a_qz + 2.0 * (b_qz + c_qz) + d_qz)
+    inv_norm = 1.0 / sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    quaternion = (qw * inv_norm, qx * inv_norm, qy * inv_norm, qz * inv_norm)
+    omega = (wx + h6 * (a_wx + 2.0 * (b_wx + c_wx) + d_wx),
+             wy + h6 * (a_wy + 2.0 * (b_wy + c_wy) + d_wy),
+             wz + h6 * (a_wz + 2.0 * (b_wz + c_wz) + d_wz))
+    return position, velocity, quaternion, omega
+
+
+
+def make_derivative(c: AirframeConstants):
     """Build f(vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, u) = d/dt of the rigid state (v NED, q, omega).
 
-    u = (wind n, e, d m/s; -2T/m, g - T/m m/s^2; tau_i/J_ii rad/s^2), see :meth:`Airframe._accelerations`,
+    u = (wind n, e, d m/s; -2T/m, g - T/m m/s^2; tau_i/J_ii rad/s^2), see :func:`held_accelerations`,
     held over the stage. The airframe's constants live in the closure (fast local access).
     """
-    neg_drag_n, neg_drag_e, neg_drag_d = (-0.5 * p.air_density_kgm3 * b * a / p.mass_kg
-                                          for b, a in zip(p.drag_coeff, p.drag_area_m2))
-    jxx, jyy, jzz = p.inertia_kgm2
-    gyro_x, gyro_y, gyro_z = (jyy - jzz) / jxx, (jzz - jxx) / jyy, (jxx - jyy) / jzz
+    neg_drag_n, neg_drag_e, neg_drag_d = c.neg_drag_per_kg
+    gyro_x, gyro_y, gyro_z = c.gyroscopic
 
     def derivative(vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, u):
         wind_n, wind_e, wind_d, neg_two_t_per_m, g_minus_t_per_m, ang_acc_x, ang_acc_y, ang_acc_z = u
@@ -337,5 +381,6 @@ def _make_derivative(p: AirframeParams):
     return derivative
 
 
-__all__ = ["Airframe", "AirframeState", "GROUND_Z_M", "euler_to_quaternion", "quaternion_to_euler",
-           "rotation_matrix", "rotate_to_body", "yaw_only"]
+__all__ = ["Airframe", "AirframeState", "AirframeConstants", "GROUND_Z_M", "airframe_constants", "drag_force",
+           "euler_to_quaternion", "held_accelerations", "make_derivative", "quaternion_to_euler", "rk4_step",
+           "rotation_matrix", "rotate_to_body", "rotor_wrench", "yaw_only"]

@@ -94,6 +94,12 @@ def _cholesky(low: list[list[float]]) -> tuple[float, ...]:
     return l00, l10, l11, l20, l21, sqrt(d2) if d2 > 0.0 else 0.0
 
 
+def discrete_coefficients(key: int, filters: Sequence[FormingFilter]) -> tuple[float, ...]:
+    """Concatenated :meth:`FormingFilter.discrete` of ``filters`` at the grid point Δτ = exp(key / 256)."""
+    dtau = math.exp(key / _LOG_GRID)
+    return sum((f.discrete(dtau) for f in filters), ())
+
+
 #: Eqs 24 (u) and 25-26 (v, w) in p = (L/V)·s.
 VK_FILTER_U = FormingFilter(2.0, (1.0, 0.25), (1.0, 1.357, 0.1987))
 VK_FILTER_VW = FormingFilter(1.0, (1.0, 2.7478, 0.3398), (1.0, 2.9958, 1.9754, 0.1539))
@@ -182,8 +188,7 @@ class VonKarmanTurbulence:
         """Concatenated :meth:`FormingFilter.discrete` of ``filters`` at Δτ = exp(key / grid), cached."""
         if len(cache) >= _CACHE_MAX:
             cache.clear()
-        dtau = math.exp(key / _LOG_GRID)
-        coeffs = cache[key] = sum((f.discrete(dtau) for f in filters), ())
+        coeffs = cache[key] = discrete_coefficients(key, filters)
         return coeffs
 
     def _coefficients(self, cache: dict, dtau: float, filters: tuple[FormingFilter, ...]) -> tuple[float, ...]:
@@ -327,4 +332,4 @@ class WindModel:
 
 
 __all__ = ["FormingFilter", "VK_FILTER_U", "VK_FILTER_VW", "VonKarmanTurbulence", "WindModel", "FT_M",
-           "MAX_ALTITUDE_M"]
+           "MAX_ALTITUDE_M", "discrete_coefficients"]

@@ -6,7 +6,8 @@ the way :func:`gcs_tools.inprocess.fly_inprocess` pairs the scalar ones, tick by
 configuration and random streams, and its record holds the floats the scalar engine's would (tests compare them
 bit for bit), so :func:`gcs_tools.metrics.flight_metrics` serves both engines.
 
-Flights that stop -- diverged (a non-finite state in the plant or the controller) or crashed (a
+Flights that stop -- diverged (a non-finite state in the plant or the controller, or a non-finite measurement,
+which the scalar controller refuses with an error) or crashed (a
 :class:`CrashRule`) -- are frozen: dropped from the batch at that tick, their record rows after it NaN, their
 ``status`` saying why and when; the others fly on unaffected.
 """
@@ -137,10 +138,9 @@ def _fly_group(plant_configs, autopilot_configs, duration_s, trajectories, crash
     traj_index, refs = _reference_tables(trajectories, n, dt)
     shared_ref = len(refs["position"]) == 1
     fields = FULL_FIELDS if record == "full" else {f: FULL_FIELDS[f] for f in METRICS_FIELDS}
-    rec = {f: np.full((n_lanes, n) if w == 1 else (n_lanes, n, w), np.nan) for f, w in fields.items()}
+    rec = _Recorder(fields, n_lanes, n)
 
     flight = np.arange(n_lanes)  # lane -> flight number (lanes shrink when flights stop)
-    all_lanes = True
     status: dict[int, tuple[str, str, float]] = {}
     min_tilt_cos = np.ones(n_lanes)  # per flight: smallest cos(tilt) flown
     tilt_limit = None if crash.max_tilt_rad is None else math.cos(crash.max_tilt_rad)
@@ -159,8 +159,7 @@ def _fly_group(plant_configs, autopilot_configs, duration_s, trajectories, crash
             cmd = controller.update(meas_pos, meas_euler, rp, rv, ra, yaw_ref)
             after = plant.step(cmd.motor_speeds_rad_s)
 
-            rows = slice(None) if all_lanes else flight
-            _write(rec, rows, k, {
+            rec.write(k, {
                 "position_true": truth.position_ned_m, "position_est": cmd.z1[:3], "position_meas": meas_pos,
                 "disturbance_true": [a - b for a, b in zip(after.mean_acceleration_ned_mps2, cmd.nominal_input[:3])],
                 "disturbance_est": cmd.z3[:3], "thrust_n": cmd.thrust_n, "torque_nm": cmd.torque_nm,
@@ -169,10 +168,12 @@ def _fly_group(plant_configs, autopilot_configs, duration_s, trajectories, crash
                 "gain_k1": cmd.gain_k1, "sigma": cmd.sigma, "motor_speeds_rad_s": cmd.motor_speeds_rad_s,
                 "wind_ned_mps": truth.wind_ned_mps})
 
+            if rec.full():
+                rec.flush(flight)
             _, qx, qy, _ = after.quaternion
             tilt_cos = 1.0 - 2.0 * (qx * qx + qy * qy)
             min_tilt_cos[flight] = np.minimum(min_tilt_cos[flight], tilt_cos)
-            diverged = ~np.isfinite(_checksum(plant, controller))
+            diverged = ~np.isfinite(_checksum(plant, controller) + sum(meas_pos) + sum(meas_euler))
             stop = diverged.copy()
             if tilt_limit is not None:
                 stop_tilt = ~stop & (tilt_cos < tilt_limit)
@@ -184,7 +185,7 @@ def _fly_group(plant_configs, autopilot_configs, duration_s, trajectories, crash
                 t_end = (k + 1) * dt
                 for lane in np.flatnonzero(stop).tolist():
                     if diverged[lane]:
-                        status[int(flight[lane])] = ("diverged", "non-finite state", t_end)
+                        status[int(flight[lane])] = ("diverged", "non-finite state or measurement", t_end)
                     elif tilt_limit is not None and tilt_cos[lane] < tilt_limit:
                         tilt = math.degrees(math.acos(max(-1.0, float(tilt_cos[lane]))))
                         status[int(flight[lane])] = ("crashed", f"tilt {tilt:.1f} deg > "
@@ -193,21 +194,24 @@ def _fly_group(plant_configs, autopilot_configs, duration_s, trajectories, crash
                         status[int(flight[lane])] = ("crashed", f"touchdown at {after.touchdown_speed_mps[lane]:.2f} "
                                                      f"m/s > {crash.max_touchdown_speed_mps:g} m/s", t_end)
                 keep = np.flatnonzero(~stop)
+                rec.flush(flight)
                 flight = flight[keep]
-                all_lanes = False
                 if keep.size == 0:
                     break
                 plant.keep(keep)
                 controller.keep(keep)
 
+    rec.flush(flight)
+    for i, (_, _, t_end) in status.items():  # rows after a flight stopped: NaN
+        rec.blank(i, int(round(t_end / dt)))
     wall_share = (time.perf_counter() - wall0) / n_lanes
     t_s = np.arange(n) * dt
     t_s.flags.writeable = False
-    empty = {f: np.empty((0, w)) if w > 1 else np.empty(0) for f, w in FULL_FIELDS.items() if f not in rec}
+    empty = {f: np.empty((0, w)) if w > 1 else np.empty(0) for f, w in FULL_FIELDS.items() if f not in rec.arrays}
     out = []
     for i in range(n_lanes):
         r = BatchFlightRecord(t_s=t_s, position_ref=refs["position"][traj_index[i]],
-                              **{f: a[i] for f, a in rec.items()}, **empty)
+                              **{f: a[i] for f, a in rec.arrays.items()}, **empty)
         outcome, reason, t_end = status.get(i, ("ok", "", n * dt))
         r.status = FlightStatus(outcome, reason, t_end, math.acos(max(-1.0, min(1.0, float(min_tilt_cos[i])))),
                                 wall_share)
@@ -218,20 +222,63 @@ def _fly_group(plant_configs, autopilot_configs, duration_s, trajectories, crash
 def _checksum(plant: BatchPlant, controller: BatchController) -> np.ndarray:
     """Per lane, a sum of every state the flight carries: non-finite exactly when one of them is."""
     s = plant.state
-    total = sum(s.position_ned_m) + sum(s.velocity_ned_mps) + sum(s.quaternion) + sum(s.omega_body_rad_s)
+    total = (sum(s.position_ned_m) + sum(s.velocity_ned_mps) + sum(s.quaternion) + sum(s.omega_body_rad_s)
+             + sum(plant.wind.last_wind))
     obs, laws = controller.observers, controller.laws
     return (total + obs.z1.sum(axis=0) + obs.z2.sum(axis=0) + obs.z3.sum(axis=0) + laws.gain.sum(axis=0)
             + laws.integral.sum(axis=0) + controller.filters.r.sum(axis=0) + controller.filters.r_dot.sum(axis=0))
 
 
-def _write(rec: dict, rows, k: int, values: dict) -> None:
-    """Row k of every recorded field for the flying lanes (``rows``: their flight numbers, or all)."""
-    for name, arr in rec.items():
-        value = values[name]
-        if arr.ndim == 2:
-            arr[rows, k] = value
-        else:
-            arr[rows, k, :] = np.stack(value, axis=-1) if isinstance(value, (tuple, list)) else value.T
+class _Recorder:
+    """The record arrays, (N, T) or (N, T, k) so that each flight's slice is a contiguous (T, k) array as in the
+    scalar engine, written through a small per-tick buffer (lanes last) flushed every ``_BLOCK`` ticks."""
+
+    _BLOCK = 64
+
+    def __init__(self, fields: dict[str, int], n_lanes: int, n_ticks: int):
+        self.arrays = {f: np.empty((n_lanes, n_ticks) if w == 1 else (n_lanes, n_ticks, w)) for f, w in fields.items()}
+        self._width = fields
+        self._buffers: dict[str, np.ndarray] = {}
+        self._start = 0  # tick of the buffer's first row
+        self._rows = 0
+
+    def write(self, k: int, values: dict) -> None:
+        """Row k of every recorded field for the flying lanes (rows of (N,) arrays or (w, N) arrays)."""
+        if self._rows == 0:
+            self._start = k
+            lanes = np.shape(values["thrust_n"])[-1]
+            self._buffers = {f: np.empty((self._BLOCK, w, lanes)) for f, w in self._width.items()}
+        for name, buf in self._buffers.items():
+            value = values[name]
+            if self._width[name] == 1:
+                buf[self._rows, 0] = value
+            else:
+                for j, row in enumerate(value):
+                    buf[self._rows, j] = row
+        self._rows += 1
+
+    def flush(self, flights: np.ndarray) -> None:
+        """Move the buffered rows of the lanes flying ``flights`` (flight numbers) into the arrays."""
+        if self._rows == 0:
+            return
+        k0, k1 = self._start, self._start + self._rows
+        rows = slice(None) if flights.size == next(iter(self.arrays.values())).shape[0] else flights
+        for name, buf in self._buffers.items():
+            block = buf[:self._rows].transpose(2, 0, 1)  # (lanes, ticks, w)
+            arr = self.arrays[name]
+            if arr.ndim == 2:
+                arr[rows, k0:k1] = block[:, :, 0]
+            else:
+                arr[rows, k0:k1] = block
+        self._rows = 0
+
+    def full(self) -> bool:
+        return self._rows == self._BLOCK
+
+    def blank(self, flight: int, from_tick: int) -> None:
+        """NaN from ``from_tick`` on for one flight (it stopped there)."""
+        for arr in self.arrays.values():
+            arr[flight, from_tick:] = np.nan
 
 
 __all__ = ["fly_batch", "CrashRule", "FlightStatus", "BatchFlightRecord", "FULL_FIELDS", "METRICS_FIELDS"]

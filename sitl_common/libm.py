@@ -70,4 +70,21 @@ atan2 = _pick("atan2", math.atan2, (np.arctan2,), (_unit, _rng.uniform(-1.0, 1.0
 sin = _pick("sin", math.sin, (np.sin,), (_angles,))
 cos = _pick("cos", math.cos, (np.cos,), (_angles,))
 
-__all__ = ["pow", "log", "exp", "asin", "atan2", "sin", "cos", "CHOICE"]
+
+
+def round_log(x: np.ndarray, scale: float) -> np.ndarray:
+    """``round(math.log(x) * scale)`` per element, as int64 (half to even, as ``round``), exactly.
+
+    Only the rounding needs libm's log: numpy's (SIMD) log is within a few ulp of it, so the result can differ
+    only where ``log(x) * scale`` lies within 1e-6 of a half-integer; those few elements are redone with
+    :mod:`math`.
+    """
+    scaled = np.log(x) * scale
+    keys = np.rint(scaled)
+    near = np.abs(np.abs(scaled - keys) - 0.5) < 1e-6
+    if near.any():
+        keys[near] = [round(math.log(v) * scale) for v in np.asarray(x)[near].tolist()]
+    return keys.astype(np.int64)
+
+
+__all__ = ["pow", "log", "exp", "asin", "atan2", "sin", "cos", "round_log", "CHOICE"]

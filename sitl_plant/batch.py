@@ -37,7 +37,8 @@ from sitl_plant.wind import _C_U, _C_VW, _FILTERS_UV, _FILTERS_W, _LOG_GRID, MAX
 Rows = tuple[np.ndarray, ...]  # one (N,) array per vector component
 
 _TWO_PI = 2.0 * math.pi
-_CHUNK = 256  # ticks of normals drawn per flight at a time (the streams do not depend on the chunking)
+_KEY_LIMIT = int(746 * _LOG_GRID)
+_CHUNK = 64  # ticks of normals drawn per flight at a time (the streams do not depend on the chunking)
 
 
 def _select(mask: np.ndarray, a: Rows, b: Rows) -> Rows:
@@ -167,66 +168,66 @@ class BatchAirframe(Lanes):
 
 
 class CoefficientTable:
-    """The turbulence's exact-discretisation cache for all lanes: a dense table over the keys seen so far.
+    """The turbulence's exact-discretisation cache for all lanes: a table over the keys seen so far.
 
-    Keys are ln Δτ on the 1/256 grid (docs/wind.md); column ``key - base`` holds
-    :func:`~sitl_plant.wind.discrete_coefficients` of that key, filled once on first use. The coefficients depend
-    on the key only, so one table serves every lane whatever its airspeed and altitude.
+    Keys are ln Δτ on the 1/256 grid (docs/wind.md); column j holds
+    :func:`~sitl_plant.wind.discrete_coefficients` of ``keys[j]`` (kept sorted), filled once on first use. The
+    coefficients depend on the key only, so one table serves every lane whatever its airspeed and altitude.
     """
 
     def __init__(self, filters, width: int):
         self.filters = filters
-        self.base = 0
+        self.keys = np.empty(0, dtype=np.int64)
         self.values = np.empty((width, 0))
-        self.filled = np.zeros(0, dtype=bool)
-        self.fills = 0
+
+    @property
+    def fills(self) -> int:
+        return self.keys.size
 
     def lookup(self, keys: np.ndarray) -> np.ndarray:
         """(width, N) coefficients of the (N,) integer keys."""
-        lo, hi = int(keys.min()), int(keys.max())
-        size = self.filled.size
-        if lo < self.base or hi >= self.base + size:  # grow, with an e-fold of Δτ to spare either side
-            base = min(lo, self.base if size else lo) - int(_LOG_GRID)
-            top = max(hi + 1, self.base + size) + int(_LOG_GRID)
-            values = np.empty((self.values.shape[0], top - base))
-            filled = np.zeros(top - base, dtype=bool)
-            values[:, self.base - base:self.base - base + size] = self.values
-            filled[self.base - base:self.base - base + size] = self.filled
-            self.base, self.values, self.filled = base, values, filled
-        offsets = keys - self.base
-        missing = ~self.filled[offsets]
-        if missing.any():
-            for key in np.unique(keys[missing]).tolist():
-                self.values[:, key - self.base] = discrete_coefficients(key, self.filters)
-                self.filled[key - self.base] = True
-                self.fills += 1
-        return self.values[:, offsets]
+        known = self.keys
+        cols = np.searchsorted(known, keys)
+        hit = known[np.minimum(cols, known.size - 1)] == keys if known.size else np.zeros(keys.shape, dtype=bool)
+        if not hit.all():
+            new = np.unique(keys[~hit])
+            if new[0] < -_KEY_LIMIT or new[-1] > _KEY_LIMIT:  # |ln Δτ| <= 745 for any positive float
+                raise ValueError(f"airspeed_mps: must be finite (got a turbulence step key of {new[0]}..{new[-1]})")
+            added = np.array([discrete_coefficients(k, self.filters) for k in new.tolist()]).T
+            merged = np.concatenate([known, new])
+            order = np.argsort(merged, kind="stable")
+            self.keys, self.values = merged[order], np.concatenate([self.values, added], axis=1)[:, order]
+            cols = np.searchsorted(self.keys, keys)
+        return self.values[:, cols]
 
 
 class NormalStream(Lanes):
     """Per lane, the next row of ``width`` unit normals from its Generator, of which the first ``used`` columns
     are kept; a lane without a Generator (``None``) draws nothing and reads zeros.
 
-    Draws ``_CHUNK`` rows per lane at a time into a (chunk, used, N) buffer; the numbers are those the scalar code
-    draws in its own block sizes (a Generator's normals do not depend on how many are asked for at once).
+    Each lane's Generator fills its own (chunk, width) slab of one buffer at a time; the numbers are those the
+    scalar code draws in its own block sizes (a Generator's normals do not depend on how many are asked for
+    at once).
     """
-
-    _LANES = ("generators", "buffer")
 
     def __init__(self, generators: list, width: int, used: int):
         self.generators, self.width, self.used = generators, width, used
-        self.buffer = np.zeros((0, used, len(generators)))
+        self.buffer = np.zeros((len(generators), 0, width))  # (N, chunk, width): lanes first here, per slab
         self.next = 0
+
+    def keep(self, lanes: np.ndarray) -> None:
+        self.generators = [self.generators[i] for i in lanes]
+        self.buffer = self.buffer[lanes]
 
     def take_row(self) -> np.ndarray:
         """(used, N): the next row of every lane."""
-        if self.next >= self.buffer.shape[0]:
-            buffer = np.zeros((_CHUNK, self.used, len(self.generators)))
+        if self.next >= self.buffer.shape[1]:
+            buffer = np.zeros((len(self.generators), _CHUNK, self.width))
             for i, g in enumerate(self.generators):
                 if g is not None:
-                    buffer[:, :, i] = g.standard_normal((_CHUNK, self.width))[:, :self.used]
+                    g.standard_normal(out=buffer[i])
             self.buffer, self.next = buffer, 0
-        row = self.buffer[self.next]
+        row = self.buffer[:, self.next, :self.used].T.copy()
         self.next += 1
         return row
 
@@ -269,12 +270,14 @@ class BatchWind(Lanes):
         h = np.where(altitude > self.min_alt, altitude, self.min_alt)  # NaN -> floor too
         h = np.where(h > MAX_ALTITUDE_M, MAX_ALTITUDE_M, h)
         speed = np.where(airspeed > self.min_speed, airspeed, self.min_speed)
+        lost = ~np.isfinite(speed)  # the scalar model refuses a non-finite V: its lanes get a NaN wind (diverged)
+        if lost.any():
+            speed = np.where(lost, self.min_speed, speed)
         a04 = libm.pow(0.177 + 0.000823 * h * self.alt_scale, 0.4)
         s_uv = self.gain_w / a04
         dtau_uv = self.dt * speed * a04 * a04 * a04 / h
         dtau_w = self.dt * speed / h
-        key_uv = np.rint(libm.log(dtau_uv) * _LOG_GRID).astype(np.int64)
-        key_w = np.rint(libm.log(dtau_w) * _LOG_GRID).astype(np.int64)
+        key_uv, key_w = libm.round_log(dtau_uv, _LOG_GRID), libm.round_log(dtau_w, _LOG_GRID)
         fu0, fu1, lu00, lu10, lu11, fv0, fv1, fv2, lv00, lv10, lv11, lv20, lv21, lv22 = self.table_uv.lookup(key_uv)
         fw0, fw1, fw2, lw00, lw10, lw11, lw20, lw21, lw22 = self.table_w.lookup(key_w)
         z0, z1, z2, z3, z4, z5, z6, z7 = self.noise.take_row()
@@ -293,9 +296,10 @@ class BatchWind(Lanes):
         self.modes_u, self.modes_v, self.modes_w = (u0, u1), (v0, v1, v2), (w0, w1, w2)
         cu0, cu1 = _C_U
         c0, c1, c2 = _C_VW
-        return (s_uv * (cu0 * u0 + cu1 * u1),
-                s_uv * (c0 * v0 + c1 * v1 + c2 * v2),
-                self.gain_w * (c0 * w0 + c1 * w1 + c2 * w2))
+        deviation = (s_uv * (cu0 * u0 + cu1 * u1),
+                     s_uv * (c0 * v0 + c1 * v1 + c2 * v2),
+                     self.gain_w * (c0 * w0 + c1 * w1 + c2 * w2))
+        return tuple(np.where(lost, np.nan, d) for d in deviation) if lost.any() else deviation
 
 
 # --- sensors --------------------------------------------------------------------------------------------------

@@ -60,8 +60,8 @@ class FlightStatus:
 
 class BatchFlightRecord(FlightRecord):
     """A :class:`FlightRecord` with the batch outcome in ``status`` (an attribute, not a dataclass field, so it
-    is no column of :meth:`as_columns`). Its arrays are views into the batch's arrays; ``t_s`` and
-    ``position_ref`` are shared by the flights of a trajectory and read-only."""
+    is no column of :meth:`as_columns`). ``t_s`` and ``position_ref`` are shared by the flights of a trajectory
+    and read-only."""
 
     status: FlightStatus
 
@@ -230,13 +230,18 @@ def _checksum(plant: BatchPlant, controller: BatchController) -> np.ndarray:
 
 
 class _Recorder:
-    """The record arrays, (N, T) or (N, T, k) so that each flight's slice is a contiguous (T, k) array as in the
-    scalar engine, written through a small per-tick buffer (lanes last) flushed every ``_BLOCK`` ticks."""
+    """The record arrays, one contiguous (T,) or (T, k) array per flight and field as in the scalar engine,
+    written through a small per-tick buffer (lanes last) that is flushed every ``_BLOCK`` ticks.
+
+    (Per flight rather than one (N, T, k) block: below numpy's 4 MB threshold for transparent huge pages, whose
+    compaction on a busy machine made the first touch of a 768 MB block take seconds.)
+    """
 
     _BLOCK = 64
 
     def __init__(self, fields: dict[str, int], n_lanes: int, n_ticks: int):
-        self.arrays = {f: np.empty((n_lanes, n_ticks) if w == 1 else (n_lanes, n_ticks, w)) for f, w in fields.items()}
+        self.arrays = {f: [np.empty((n_ticks,) if w == 1 else (n_ticks, w)) for _ in range(n_lanes)]
+                       for f, w in fields.items()}
         self._width = fields
         self._buffers: dict[str, np.ndarray] = {}
         self._start = 0  # tick of the buffer's first row
@@ -257,28 +262,27 @@ class _Recorder:
                     buf[self._rows, j] = row
         self._rows += 1
 
-    def flush(self, flights: np.ndarray) -> None:
-        """Move the buffered rows of the lanes flying ``flights`` (flight numbers) into the arrays."""
-        if self._rows == 0:
-            return
-        k0, k1 = self._start, self._start + self._rows
-        rows = slice(None) if flights.size == next(iter(self.arrays.values())).shape[0] else flights
-        for name, buf in self._buffers.items():
-            block = buf[:self._rows].transpose(2, 0, 1)  # (lanes, ticks, w)
-            arr = self.arrays[name]
-            if arr.ndim == 2:
-                arr[rows, k0:k1] = block[:, :, 0]
-            else:
-                arr[rows, k0:k1] = block
-        self._rows = 0
-
     def full(self) -> bool:
         return self._rows == self._BLOCK
 
+    def flush(self, flights: np.ndarray) -> None:
+        """Move the buffered rows of the lanes (flying ``flights``, flight numbers) into the flights' arrays."""
+        if self._rows == 0:
+            return
+        k0, k1 = self._start, self._start + self._rows
+        for name, buf in self._buffers.items():
+            block = buf[:self._rows].transpose(2, 0, 1)  # (lanes, ticks, w)
+            if self._width[name] == 1:
+                block = block[:, :, 0]
+            arrays = self.arrays[name]
+            for lane, flight in enumerate(flights.tolist()):
+                arrays[flight][k0:k1] = block[lane]
+        self._rows = 0
+
     def blank(self, flight: int, from_tick: int) -> None:
         """NaN from ``from_tick`` on for one flight (it stopped there)."""
-        for arr in self.arrays.values():
-            arr[flight, from_tick:] = np.nan
+        for arrays in self.arrays.values():
+            arrays[flight][from_tick:] = np.nan
 
 
 __all__ = ["fly_batch", "CrashRule", "FlightStatus", "BatchFlightRecord", "FULL_FIELDS", "METRICS_FIELDS"]

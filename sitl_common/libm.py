@@ -28,10 +28,13 @@ def _mapped(scalar: Callable[..., float]) -> Callable[..., np.ndarray]:
     """``scalar`` (a :mod:`math` function) applied to every element of its broadcast array arguments."""
 
     def elementwise(*args):
+        first = args[0]
+        if type(first) is np.ndarray and first.ndim == 1 and all(
+                type(a) is np.ndarray and a.shape == first.shape for a in args):  # the usual case: lanes
+            return np.fromiter(map(scalar, *(a.tolist() for a in args)), float, first.size)
         arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in args))
-        shape = arrays[0].shape
         flat = [a.ravel().tolist() for a in arrays]
-        return np.fromiter(map(scalar, *flat), float, arrays[0].size).reshape(shape)
+        return np.fromiter(map(scalar, *flat), float, arrays[0].size).reshape(arrays[0].shape)
 
     elementwise.__name__ = f"mapped_{scalar.__name__}"
     return elementwise

@@ -54,7 +54,7 @@ def quaternion_to_euler(q: Rows) -> Rows:
     w, x, y, z = q
     roll = libm.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     sin_pitch = 2.0 * (w * y - x * z)
-    pitch = libm.asin(np.where(sin_pitch > 1.0, 1.0, np.where(sin_pitch < -1.0, -1.0, sin_pitch)))
+    pitch = libm.asin(np.minimum(np.maximum(sin_pitch, -1.0), 1.0))
     yaw = libm.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, yaw
 
@@ -104,7 +104,7 @@ class BatchAirframe(Lanes):
     def sanitize_command(self, motor_cmd_rad_s: np.ndarray) -> Rows:
         """(4, N) motor speed commands -> four rows in [0, omega_max]; non-finite entries become 0."""
         top = self.omega_max_rad_s
-        return tuple(np.where(np.isfinite(v) & (v > 0.0), np.where(v > top, top, v), 0.0) for v in motor_cmd_rad_s)
+        return tuple(np.where(np.isfinite(v) & (v > 0.0), np.minimum(v, top), 0.0) for v in motor_cmd_rad_s)
 
     def _lifts_off(self, g_minus_t_per_m: np.ndarray, wind: Rows) -> np.ndarray:
         """Resting level, a lane lifts off when the net vertical force points up: T > m g + drag_z."""
@@ -125,6 +125,7 @@ class BatchAirframe(Lanes):
         quaternion, omega = state.quaternion, state.omega_body_rad_s
         speeds, on_ground = state.motor_speeds_rad_s, state.on_ground
         self.touchdown_speed_mps = np.zeros_like(on_ground, dtype=float)
+        h = np.full(on_ground.shape, dt)  # array x array products are cheaper than array x float ones
         for _ in range(steps):
             if lagged:  # exact first-order lag over the step; ideal lanes take the command at once
                 lag, dh, df = self.lag, self.decay_half, self.decay_full
@@ -138,7 +139,7 @@ class BatchAirframe(Lanes):
                 end = cmd
             resting = on_ground & ~self._lifts_off(u_start[4], wind) if on_ground.any() else None
             new_p, new_v, new_q, new_w = rk4_step(f, position, velocity + quaternion + omega, u_start, u_half, u_end,
-                                                  dt, np.sqrt)
+                                                  h, np.sqrt)
             touched = new_p[2] >= GROUND_Z_M
             if resting is not None:
                 touched &= ~resting
@@ -168,36 +169,41 @@ class BatchAirframe(Lanes):
 
 
 class CoefficientTable:
-    """The turbulence's exact-discretisation cache for all lanes: a table over the keys seen so far.
+    """The turbulence's exact-discretisation cache for all lanes: a dense table over the span of keys seen.
 
-    Keys are ln Δτ on the 1/256 grid (docs/wind.md); column j holds
-    :func:`~sitl_plant.wind.discrete_coefficients` of ``keys[j]`` (kept sorted), filled once on first use. The
-    coefficients depend on the key only, so one table serves every lane whatever its airspeed and altitude.
+    Keys are ln Δτ on the 1/256 grid (docs/wind.md); column ``key - base`` holds
+    :func:`~sitl_plant.wind.discrete_coefficients` of that key, filled once on first use. The coefficients depend
+    on the key only, so one table serves every lane whatever its airspeed and altitude. (A paper flight spans
+    about 1500 keys; any finite Δτ has |key| < 191 000, so the table stays below 70 MB whatever happens.)
     """
 
     def __init__(self, filters, width: int):
         self.filters = filters
-        self.keys = np.empty(0, dtype=np.int64)
+        self.base = 0
         self.values = np.empty((width, 0))
-
-    @property
-    def fills(self) -> int:
-        return self.keys.size
+        self.filled = np.zeros(0, dtype=bool)
+        self.fills = 0
 
     def lookup(self, keys: np.ndarray) -> np.ndarray:
         """(width, N) coefficients of the (N,) integer keys."""
-        known = self.keys
-        cols = np.searchsorted(known, keys)
-        hit = known[np.minimum(cols, known.size - 1)] == keys if known.size else np.zeros(keys.shape, dtype=bool)
-        if not hit.all():
-            new = np.unique(keys[~hit])
-            if new[0] < -_KEY_LIMIT or new[-1] > _KEY_LIMIT:  # |ln Δτ| <= 745 for any positive float
-                raise ValueError(f"airspeed_mps: must be finite (got a turbulence step key of {new[0]}..{new[-1]})")
-            added = np.array([discrete_coefficients(k, self.filters) for k in new.tolist()]).T
-            merged = np.concatenate([known, new])
-            order = np.argsort(merged, kind="stable")
-            self.keys, self.values = merged[order], np.concatenate([self.values, added], axis=1)[:, order]
-            cols = np.searchsorted(self.keys, keys)
+        lo, hi = int(keys.min()), int(keys.max())
+        size = self.filled.size
+        if lo < self.base or hi >= self.base + size:
+            if lo < -_KEY_LIMIT or hi > _KEY_LIMIT:  # |ln Δτ| <= 745 for any positive float
+                raise ValueError(f"airspeed_mps: must be finite (got a turbulence step key of {lo}..{hi})")
+            base = min(lo, self.base if size else lo) - int(_LOG_GRID)  # grow, an e-fold of Δτ to spare
+            top = max(hi + 1, self.base + size) + int(_LOG_GRID)
+            values, filled = np.empty((self.values.shape[0], top - base)), np.zeros(top - base, dtype=bool)
+            values[:, self.base - base:self.base - base + size] = self.values
+            filled[self.base - base:self.base - base + size] = self.filled
+            self.base, self.values, self.filled = base, values, filled
+        cols = keys - self.base
+        missing = ~self.filled[cols]
+        if missing.any():
+            for key in np.unique(keys[missing]).tolist():
+                self.values[:, key - self.base] = discrete_coefficients(key, self.filters)
+                self.filled[key - self.base] = True
+                self.fills += 1
         return self.values[:, cols]
 
 
@@ -205,29 +211,29 @@ class NormalStream(Lanes):
     """Per lane, the next row of ``width`` unit normals from its Generator, of which the first ``used`` columns
     are kept; a lane without a Generator (``None``) draws nothing and reads zeros.
 
-    Each lane's Generator fills its own (chunk, width) slab of one buffer at a time; the numbers are those the
-    scalar code draws in its own block sizes (a Generator's normals do not depend on how many are asked for
-    at once).
+    Each lane's Generator fills its own (chunk, width) slab at a time, transposed once to rows of lanes; the numbers
+    are those the scalar code draws in its own block sizes (a Generator's normals do not depend on how many are
+    asked for at once).
     """
 
     def __init__(self, generators: list, width: int, used: int):
         self.generators, self.width, self.used = generators, width, used
-        self.buffer = np.zeros((len(generators), 0, width))  # (N, chunk, width): lanes first here, per slab
+        self.rows = np.zeros((0, used, len(generators)))  # (chunk, used, N): one contiguous (used, N) per tick
         self.next = 0
 
     def keep(self, lanes: np.ndarray) -> None:
         self.generators = [self.generators[i] for i in lanes]
-        self.buffer = self.buffer[lanes]
+        self.rows = self.rows[..., lanes]
 
     def take_row(self) -> np.ndarray:
-        """(used, N): the next row of every lane."""
-        if self.next >= self.buffer.shape[1]:
-            buffer = np.zeros((len(self.generators), _CHUNK, self.width))
+        """(used, N): the next row of every lane (a view, valid until the next call)."""
+        if self.next >= self.rows.shape[0]:
+            slabs = np.zeros((len(self.generators), _CHUNK, self.width))
             for i, g in enumerate(self.generators):
                 if g is not None:
-                    g.standard_normal(out=buffer[i])
-            self.buffer, self.next = buffer, 0
-        row = self.buffer[:, self.next, :self.used].T.copy()
+                    g.standard_normal(out=slabs[i])
+            self.rows, self.next = slabs[:, :, :self.used].transpose(1, 2, 0).copy(), 0
+        row = self.rows[self.next]
         self.next += 1
         return row
 
@@ -267,9 +273,8 @@ class BatchWind(Lanes):
 
     def _turbulence(self, altitude: np.ndarray, airspeed: np.ndarray) -> Rows:
         """:meth:`VonKarmanTurbulence.update` per lane: eqs 27-30 scales, Δτ = dt V / L, modal step, eqs 24-26."""
-        h = np.where(altitude > self.min_alt, altitude, self.min_alt)  # NaN -> floor too
-        h = np.where(h > MAX_ALTITUDE_M, MAX_ALTITUDE_M, h)
-        speed = np.where(airspeed > self.min_speed, airspeed, self.min_speed)
+        h = np.fmin(np.fmax(altitude, self.min_alt), MAX_ALTITUDE_M)  # NaN -> floor too
+        speed = np.fmax(airspeed, self.min_speed)
         lost = ~np.isfinite(speed)  # the scalar model refuses a non-finite V: its lanes get a NaN wind (diverged)
         if lost.any():
             speed = np.where(lost, self.min_speed, speed)

@@ -49,7 +49,7 @@ def sig_half(x: np.ndarray) -> np.ndarray:
 
 def clamp(x, lo, hi):
     """``lo if x < lo else (hi if x > hi else x)`` per element (NaN passes, as in the scalar ``_clamp``)."""
-    return np.where(x < lo, lo, np.where(x > hi, hi, x))
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 # --- observers (eq 39, eqs 79-82) -----------------------------------------------------------------------------
@@ -92,8 +92,7 @@ class BatchObserver(Lanes):
         z1 = z1 + d * (z2 + 0.5 * d * w)
         z2 = z2 + d * w
         e = y_end - z1
-        g1, g2, g3 = self.injection(np.where((e >= -ERROR_LIMIT) & (e <= ERROR_LIMIT), e,
-                                             np.copysign(ERROR_LIMIT, e)), p)
+        g1, g2, g3 = self.injection(np.fmin(np.fmax(e, -ERROR_LIMIT), ERROR_LIMIT), p)
         return z1 + d * g1, z2 + d * g2, z3 + d * g3
 
     def update(self, y: np.ndarray, bu: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -101,7 +100,7 @@ class BatchObserver(Lanes):
         y_prev, self.y_prev = self.y_prev, y
         p = self.params
         e = y_prev - self.z1
-        e = np.where((e >= -ERROR_LIMIT) & (e <= ERROR_LIMIT), e, ERROR_LIMIT)
+        e = np.fmin(np.fmax(e, -ERROR_LIMIT), ERROR_LIMIT)  # (only |e| matters to the bandwidth)
         multi = (p["max_substeps"] > 1.0) & (SUBSTEP_RHO < h * self.bandwidth(e, p))
         z = self._substep(self.z1, self.z2, self.z3, h, bu, y, p)
         self.substeps = z[0].size
@@ -127,7 +126,7 @@ class BatchObserver(Lanes):
             rest = h - d_done
             left = pa["max_substeps"] - n[active]
             e = yp[active] + dy[active] * (d_done / h) - s1[active]
-            d = SUBSTEP_RHO / self.bandwidth(np.where((e >= -ERROR_LIMIT) & (e <= ERROR_LIMIT), e, ERROR_LIMIT), pa)
+            d = SUBSTEP_RHO / self.bandwidth(np.fmin(np.fmax(e, -ERROR_LIMIT), ERROR_LIMIT), pa)
             with np.errstate(divide="ignore", invalid="ignore"):
                 d = np.where(left <= 1.0, rest, np.where(d >= rest, rest, np.maximum(d, rest / left)))
             d_done = np.where(d == rest, h, d_done + d)
@@ -160,7 +159,7 @@ class BatchFxtESO(BatchObserver):
 
     def bandwidth(self, e, p):
         """ω_κ + ω_ε max(|e|, 1)^(β1 − 1) (pow only where |e| > 1: 1^x = 1 exactly)."""
-        m = np.where(e > 1.0, e, np.where(e < -1.0, -e, 1.0))
+        m = np.maximum(np.abs(e), 1.0)
         scale = np.ones_like(m)
         big = m != 1.0
         if big.any():
@@ -230,7 +229,7 @@ class BatchSlidingLaws(Lanes):
         """Eq 47 / 84: K̇1 = k sign(|σ| − μ) while K1 > k_min, K̇1 = k_min at or below it; K1 >= k_min."""
         k_min = self.k_min[rows]
         k = np.where(k > k_min, k + dt * self.rate[rows] * np.sign(np.abs(sigma) - self.mu[rows]), k + dt * k_min)
-        return np.where(k > k_min, k, k_min)
+        return np.fmax(k, k_min)
 
 
 class BatchCommandFilters(Lanes):
@@ -398,7 +397,10 @@ class BatchController(Lanes):
         ra = np.asarray(ref_acceleration, dtype=float).reshape(3, -1)
         ax, ay, az = laws.acceleration(slice(0, 3), z1[:3] - rp, z2[:3] - rv, ra, z3[:3], dt)
         roll_h, pitch_h, yaw_h = z1[3], z1[4], z1[5]
-        thrust, roll_d, pitch_d = self._position_law(ax, ay, az, roll_h, pitch_h, yaw_h)
+        cr, sr = libm.cos(roll_h), libm.sin(roll_h)  # shared by eq 56 and b̂u below
+        cp, sp = libm.cos(pitch_h), libm.sin(pitch_h)
+        cy, sy = libm.cos(yaw_h), libm.sin(yaw_h)
+        thrust, roll_d, pitch_d = self._position_law(ax, ay, az, cr * cp, cy, sy)
 
         # command filters and attitude law, eq 45
         (phi_r, theta_r), (phi_rd, theta_rd), (phi_rdd, theta_rdd) = self.filters.update(np.stack([roll_d, pitch_d]),
@@ -413,9 +415,6 @@ class BatchController(Lanes):
                                                   v["w_max"])
 
         # b̂u_k for the coming period: the wrench the motors will produce, the attitude estimate at t_k
-        cr, sr = libm.cos(roll_h), libm.sin(roll_h)
-        cp, sp = libm.cos(pitch_h), libm.sin(pitch_h)
-        cy, sy = libm.cos(yaw_h), libm.sin(yaw_h)
         k = t_a / v["bu_mass"]
         jx, jy, jz = v["bu_inertia"]
         self.bu = np.stack([-k * (cr * sp * cy + sr * sy), -k * (cr * sp * sy - sr * cy), v["bu_g"] - k * cr * cp,
@@ -426,16 +425,15 @@ class BatchController(Lanes):
                             nominal_input=self.bu, sigma=laws.sigma.copy(), gain_k1=laws.gain.copy(),
                             desired_roll_rad=roll_d, desired_pitch_rad=pitch_d)
 
-    def _position_law(self, ax, ay, az, roll, pitch, yaw):
-        """:meth:`PositionLaw.update` after the channel accelerations: T (eq 56), φ_d, θ_d (eqs 54-55)."""
+    def _position_law(self, ax, ay, az, tilt_cos, c_yaw, s_yaw):
+        """:meth:`PositionLaw.update` after the channel accelerations: T (eq 56), φ_d, θ_d (eqs 54-55), from
+        cos φ̂ cos θ̂ and cos ψ̂, sin ψ̂."""
         v = self.vehicle
         mass = v["mass"]
-        tilt_cos = libm.cos(roll) * libm.cos(pitch)
-        tilt_cos = np.where(tilt_cos < PositionLaw.MIN_TILT_COS, PositionLaw.MIN_TILT_COS, tilt_cos)
+        tilt_cos = np.maximum(tilt_cos, PositionLaw.MIN_TILT_COS)
         thrust = clamp(mass * (v["g"] - az) / tilt_cos, v["t_min"], v["t_max"])
         steer = thrust > v["t_hold"]  # below this thrust the tilt cannot steer: hold φ_d, θ_d
         k = mass / np.where(steer, thrust, 1.0)
-        c_yaw, s_yaw = libm.cos(yaw), libm.sin(yaw)
         lim = v["max_tilt"]
         roll_d = clamp(libm.asin(clamp(k * (c_yaw * ay - s_yaw * ax), -1.0, 1.0)), -lim, lim)
         pitch_d = libm.asin(clamp(-k * (c_yaw * ax + s_yaw * ay) / libm.cos(roll_d), -1.0, 1.0))

@@ -3,7 +3,8 @@
 Layout (:mod:`sitl_common.lanes`): one lane per flight on the last axis; per-channel quantities are ``(6, N)``
 arrays in :data:`~autopilot.control.types.CHANNELS` order. Each lane starts from the scalar controller
 :func:`~autopilot.control.controllers.make_controller` builds from its own :class:`AutopilotConfig` (the one
-definition of every derived constant: observer bandwidths, command-filter coefficients, limits), and every step
+definition of every derived constant: observer bandwidths, command-filter coefficients, limits; read from those
+objects, this package's siblings, at construction), and every step
 below does the scalar code's arithmetic in the scalar code's order, so a lane gives the scalar controller's floats
 bit for bit (transcendental functions from :mod:`sitl_common.libm`). Branches become masks; FxtESO's adaptive
 sub-stepping (docs/control.md) runs on the lanes that need it only, each with its own sub-step count.
@@ -354,8 +355,6 @@ class BatchController(Lanes):
             "inertia": np.array([c.attitude.inertia for c in ctrls]).T.copy(),  # (3, N)
             "c_t": stack([a.c_t for a in alloc]), "c_tau": stack([a.c_tau for a in alloc]),
             "arm": stack([a.arm for a in alloc]), "w_max": stack([a.w_max for a in alloc]),
-            "bu_mass": stack([c._mass for c in ctrls]), "bu_g": stack([c._g for c in ctrls]),
-            "bu_inertia": np.array([c._inertia for c in ctrls]).T.copy(),
         }
         n = len(ctrls)
         self.yaw_unwrapped = np.zeros(n)
@@ -415,9 +414,9 @@ class BatchController(Lanes):
                                                   v["w_max"])
 
         # b̂u_k for the coming period: the wrench the motors will produce, the attitude estimate at t_k
-        k = t_a / v["bu_mass"]
-        jx, jy, jz = v["bu_inertia"]
-        self.bu = np.stack([-k * (cr * sp * cy + sr * sy), -k * (cr * sp * sy - sr * cy), v["bu_g"] - k * cr * cp,
+        k = t_a / v["mass"]  # the vehicle model's m_u, g and J, as the position and attitude laws'
+        jx, jy, jz = v["inertia"]
+        self.bu = np.stack([-k * (cr * sp * cy + sr * sy), -k * (cr * sp * sy - sr * cy), v["g"] - k * cr * cp,
                             tr_a / jx, tp_a / jy, ty_a / jz])
         z1_out = z1.copy()
         z1_out[5] = wrap_pi(z1[5])

@@ -13,9 +13,9 @@ import numpy as np
 
 
 def take(value, lanes: np.ndarray):
-    """``value`` restricted to the lanes ``lanes`` (integer indices): an array along its last axis, tuples and
-    NamedTuples and dicts item by item, lists (one item per lane) by lane, :class:`Lanes` objects in place;
-    anything else is a constant shared by every lane and stays."""
+    """``value`` restricted to the lanes ``lanes`` (integer indices): an array along its last axis; tuples,
+    NamedTuples and dicts item by item; lists (one item per lane) by lane; objects with a ``keep(lanes)`` method
+    (:class:`Lanes`) in place; anything else is a constant shared by every lane and stays."""
     if isinstance(value, np.ndarray):
         return value[..., lanes]
     if isinstance(value, tuple):
@@ -25,8 +25,9 @@ def take(value, lanes: np.ndarray):
         return [value[i] for i in lanes]
     if isinstance(value, dict):
         return {k: take(v, lanes) for k, v in value.items()}
-    if isinstance(value, Lanes):
-        value.keep(lanes)
+    keep = getattr(value, "keep", None)
+    if callable(keep):  # a Lanes object, or anything else that keeps its own lanes
+        keep(lanes)
     return value
 
 

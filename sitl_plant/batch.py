@@ -32,7 +32,7 @@ from sitl_plant.airframe import (GROUND_Z_M, AirframeConstants, drag_force, held
 from sitl_plant.config import PlantConfig
 from sitl_plant.plant import Plant
 from sitl_plant.sensors import _ATT, _POS, _ROW
-from sitl_plant.wind import _C_U, _C_VW, _FILTERS_UV, _FILTERS_W, _LOG_GRID, MAX_ALTITUDE_M, discrete_coefficients
+from sitl_plant.wind import _FILTERS_UV, _FILTERS_W, _LOG_GRID, MAX_ALTITUDE_M, discrete_coefficients, modal_step
 
 Rows = tuple[np.ndarray, ...]  # one (N,) array per vector component
 
@@ -283,27 +283,9 @@ class BatchWind(Lanes):
         dtau_uv = self.dt * speed * a04 * a04 * a04 / h
         dtau_w = self.dt * speed / h
         key_uv, key_w = libm.round_log(dtau_uv, _LOG_GRID), libm.round_log(dtau_w, _LOG_GRID)
-        fu0, fu1, lu00, lu10, lu11, fv0, fv1, fv2, lv00, lv10, lv11, lv20, lv21, lv22 = self.table_uv.lookup(key_uv)
-        fw0, fw1, fw2, lw00, lw10, lw11, lw20, lw21, lw22 = self.table_w.lookup(key_w)
-        z0, z1, z2, z3, z4, z5, z6, z7 = self.noise.take_row()
-        # m <- Φ m + chol(Q) z, per filter
-        u0, u1 = self.modes_u
-        u0 = fu0 * u0 + lu00 * z0
-        u1 = fu1 * u1 + lu10 * z0 + lu11 * z1
-        v0, v1, v2 = self.modes_v
-        v0 = fv0 * v0 + lv00 * z2
-        v1 = fv1 * v1 + lv10 * z2 + lv11 * z3
-        v2 = fv2 * v2 + lv20 * z2 + lv21 * z3 + lv22 * z4
-        w0, w1, w2 = self.modes_w
-        w0 = fw0 * w0 + lw00 * z5
-        w1 = fw1 * w1 + lw10 * z5 + lw11 * z6
-        w2 = fw2 * w2 + lw20 * z5 + lw21 * z6 + lw22 * z7
-        self.modes_u, self.modes_v, self.modes_w = (u0, u1), (v0, v1, v2), (w0, w1, w2)
-        cu0, cu1 = _C_U
-        c0, c1, c2 = _C_VW
-        deviation = (s_uv * (cu0 * u0 + cu1 * u1),
-                     s_uv * (c0 * v0 + c1 * v1 + c2 * v2),
-                     self.gain_w * (c0 * w0 + c1 * w1 + c2 * w2))
+        self.modes_u, self.modes_v, self.modes_w, deviation = modal_step(
+            self.table_uv.lookup(key_uv), self.table_w.lookup(key_w), self.modes_u, self.modes_v, self.modes_w,
+            self.noise.take_row(), s_uv, self.gain_w)
         return tuple(np.where(lost, np.nan, d) for d in deviation) if lost.any() else deviation
 
 

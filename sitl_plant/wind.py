@@ -100,6 +100,35 @@ def discrete_coefficients(key: int, filters: Sequence[FormingFilter]) -> tuple[f
     return sum((f.discrete(dtau) for f in filters), ())
 
 
+def modal_step(coeffs_uv, coeffs_w, modes_u, modes_v, modes_w, z, gain_uv, gain_w):
+    """One exact step of the three forming filters in modal form, m <- Φ m + chol(Q) z, and their outputs
+    ζ = σ Σ c_i m_i (eqs 24-26): returns (modes u, v, w, (ζu, ζv, ζw)).
+
+    ``coeffs_*``: :func:`discrete_coefficients` (u and v share Δτ_uv), ``z``: a row of 8 unit normals (u 2, v 3,
+    w 3), ``gain_*``: σ times the noise gain. Unrolled plain arithmetic, so it runs on floats (the scalar model) and
+    on (N,) arrays of lanes (sitl_plant/batch.py) alike.
+    """
+    fu0, fu1, lu00, lu10, lu11, fv0, fv1, fv2, lv00, lv10, lv11, lv20, lv21, lv22 = coeffs_uv
+    fw0, fw1, fw2, lw00, lw10, lw11, lw20, lw21, lw22 = coeffs_w
+    z0, z1, z2, z3, z4, z5, z6, z7 = z
+    u0, u1 = modes_u
+    u0 = fu0 * u0 + lu00 * z0
+    u1 = fu1 * u1 + lu10 * z0 + lu11 * z1
+    v0, v1, v2 = modes_v
+    v0 = fv0 * v0 + lv00 * z2
+    v1 = fv1 * v1 + lv10 * z2 + lv11 * z3
+    v2 = fv2 * v2 + lv20 * z2 + lv21 * z3 + lv22 * z4
+    w0, w1, w2 = modes_w
+    w0 = fw0 * w0 + lw00 * z5
+    w1 = fw1 * w1 + lw10 * z5 + lw11 * z6
+    w2 = fw2 * w2 + lw20 * z5 + lw21 * z6 + lw22 * z7
+    cu0, cu1 = _C_U
+    c0, c1, c2 = _C_VW
+    return ((u0, u1), (v0, v1, v2), (w0, w1, w2),
+            (gain_uv * (cu0 * u0 + cu1 * u1), gain_uv * (c0 * v0 + c1 * v1 + c2 * v2),
+             gain_w * (c0 * w0 + c1 * w1 + c2 * w2)))
+
+
 #: Eqs 24 (u) and 25-26 (v, w) in p = (L/V)·s.
 VK_FILTER_U = FormingFilter(2.0, (1.0, 0.25), (1.0, 1.357, 0.1987))
 VK_FILTER_VW = FormingFilter(1.0, (1.0, 2.7478, 0.3398), (1.0, 2.9958, 1.9754, 0.1539))
@@ -215,32 +244,14 @@ class VonKarmanTurbulence:
             key_uv, key_w = round(_log(dtau_uv) * _LOG_GRID), round(_log(dtau_w) * _LOG_GRID)
         except OverflowError:
             raise ValueError(f"airspeed_mps: must be finite (got {airspeed_mps!r})") from None
-        (fu0, fu1, lu00, lu10, lu11, fv0, fv1, fv2, lv00, lv10, lv11, lv20, lv21, lv22
-         ) = self._cache_uv.get(key_uv) or self._fill(self._cache_uv, key_uv, _FILTERS_UV)
-        (fw0, fw1, fw2, lw00, lw10, lw11, lw20, lw21, lw22
-         ) = self._cache_w.get(key_w) or self._fill(self._cache_w, key_w, _FILTERS_W)
+        coeffs_uv = self._cache_uv.get(key_uv) or self._fill(self._cache_uv, key_uv, _FILTERS_UV)
+        coeffs_w = self._cache_w.get(key_w) or self._fill(self._cache_w, key_w, _FILTERS_W)
         if self._next >= len(self._rows):
             self._rows, self._next = self._rng.standard_normal((_NOISE_BLOCK, 8)).tolist(), 0
-        z0, z1, z2, z3, z4, z5, z6, z7 = self._rows[self._next]
+        z = self._rows[self._next]
         self._next += 1
-        # m <- Φ m + chol(Q) z, per filter, unrolled
-        u0, u1 = self._mu
-        u0 = fu0 * u0 + lu00 * z0
-        u1 = fu1 * u1 + lu10 * z0 + lu11 * z1
-        v0, v1, v2 = self._mv
-        v0 = fv0 * v0 + lv00 * z2
-        v1 = fv1 * v1 + lv10 * z2 + lv11 * z3
-        v2 = fv2 * v2 + lv20 * z2 + lv21 * z3 + lv22 * z4
-        w0, w1, w2 = self._mw
-        w0 = fw0 * w0 + lw00 * z5
-        w1 = fw1 * w1 + lw10 * z5 + lw11 * z6
-        w2 = fw2 * w2 + lw20 * z5 + lw21 * z6 + lw22 * z7
-        self._mu, self._mv, self._mw = (u0, u1), (v0, v1, v2), (w0, w1, w2)
-        cu0, cu1 = _C_U
-        c0, c1, c2 = _C_VW
-        dev = (s_uv * (cu0 * u0 + cu1 * u1),
-               s_uv * (c0 * v0 + c1 * v1 + c2 * v2),
-               self._gain_w * (c0 * w0 + c1 * w1 + c2 * w2))
+        self._mu, self._mv, self._mw, dev = modal_step(coeffs_uv, coeffs_w, self._mu, self._mv, self._mw, z, s_uv,
+                                                       self._gain_w)
         self.last_deviation = dev
         return dev
 
@@ -332,4 +343,4 @@ class WindModel:
 
 
 __all__ = ["FormingFilter", "VK_FILTER_U", "VK_FILTER_VW", "VonKarmanTurbulence", "WindModel", "FT_M",
-           "MAX_ALTITUDE_M", "discrete_coefficients"]
+           "MAX_ALTITUDE_M", "discrete_coefficients", "modal_step"]

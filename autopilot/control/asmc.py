@@ -168,6 +168,29 @@ class CommandFilter:
         self.r, self.r_dot = float(value), 0.0
         self._u_prev: float | None = None
 
+    @classmethod
+    def over_lanes(cls, filters) -> "CommandFilter":
+        """One filter that advances many at once (the batch engine's lanes, autopilot/control/batch.py): its
+        coefficients and state become arrays shaped like ``filters``, a nested sequence of filters at one period,
+        and :meth:`update` -- plain arithmetic -- then takes and returns arrays of that shape."""
+        grid = np.array(filters, dtype=object)
+        flat = grid.ravel().tolist()
+        if len({f._dt for f in flat}) > 1:
+            raise ValueError("filters: must share one period")
+        out = cls.__new__(cls)
+        out.wn, out.zeta, out.r, out.r_dot = (np.array([getattr(f, n) for f in flat]).reshape(grid.shape)
+                                              for n in ("wn", "zeta", "r", "r_dot"))
+        out._coef = tuple(np.array(c).reshape(grid.shape) for c in zip(*(f._coef for f in flat)))
+        out._dt, out._u_prev = flat[0]._dt, None
+        return out
+
+    def keep(self, lanes) -> None:
+        """Of a filter :meth:`over_lanes`, keep the lanes ``lanes`` (indices into the last axis)."""
+        self.wn, self.zeta, self.r, self.r_dot = (a[..., lanes] for a in (self.wn, self.zeta, self.r, self.r_dot))
+        self._coef = tuple(c[..., lanes] for c in self._coef)
+        if self._u_prev is not None:
+            self._u_prev = self._u_prev[..., lanes]
+
     def update(self, u: float, dt: float) -> tuple[float, float, float]:
         """Advance over ``dt`` s to the new input sample ``u``; return (r, ṙ, r̈) at the end."""
         if abs(dt - self._dt) > 1e-9 * self._dt:

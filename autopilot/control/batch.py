@@ -22,7 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from autopilot.config import AutopilotConfig
-from autopilot.control.asmc import ASMCLaw, PositionLaw
+from autopilot.control.asmc import ASMCLaw, CommandFilter, PositionLaw
 from autopilot.control.controllers import CascadeController, make_controller
 from autopilot.control.fxteso import ERROR_LIMIT, SUBSTEP_RHO, FxtESO
 from autopilot.control.neso import NESO
@@ -233,36 +233,6 @@ class BatchSlidingLaws(Lanes):
         return np.fmax(k, k_min)
 
 
-class BatchCommandFilters(Lanes):
-    """The roll and pitch :class:`~autopilot.control.asmc.CommandFilter` of N lanes (exact first-order-hold
-    discretisation); rows 0 roll, 1 pitch."""
-
-    _LANES = ("coef", "wn", "zeta", "r", "r_dot", "u_prev")
-
-    def __init__(self, controllers: Sequence[CascadeController]):
-        filters = [c.attitude.filters for c in controllers]
-        self.dt = filters[0][0]._dt
-        self.coef = np.array([[f._coef for f in pair] for pair in filters]).transpose(2, 1, 0).copy()  # (8, 2, N)
-        self.wn = np.array([[f.wn for f in pair] for pair in filters]).T.copy()
-        self.zeta = np.array([[f.zeta for f in pair] for pair in filters]).T.copy()
-        self.r = np.array([[f.r for f in pair] for pair in filters]).T.copy()
-        self.r_dot = np.zeros_like(self.r)
-        self.u_prev: np.ndarray | None = None
-
-    def update(self, u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Advance to the new inputs ``u`` (2, N); return (r, ṙ, r̈) at the end, each (2, N)."""
-        if abs(dt - self.dt) > 1e-9 * self.dt:
-            raise ValueError(f"dt: the batch command filters run at their nominal period (got {dt!r})")
-        u0 = u if self.u_prev is None else self.u_prev
-        self.u_prev = u
-        slope = (u - u0) / dt
-        a00, a01, a02, a03, a10, a11, a12, a13 = self.coef
-        r, rd = self.r, self.r_dot
-        r, rd = (a00 * r + a01 * rd + a02 * u0 + a03 * slope, a10 * r + a11 * rd + a12 * u0 + a13 * slope)
-        self.r, self.r_dot = r, rd
-        return r, rd, self.wn * (self.wn * (u - r) - 2.0 * self.zeta * rd)
-
-
 # --- allocation (eqs 13-15 inverted) --------------------------------------------------------------------------
 
 
@@ -346,7 +316,8 @@ class BatchController(Lanes):
             [c.observers for c in ctrls])
         assert all(isinstance(o, (FxtESO, NESO)) for o in ctrls[0].observers)
         self.laws = BatchSlidingLaws(ctrls)
-        self.filters = BatchCommandFilters(ctrls)
+        # the roll and pitch command filters of every lane, rows 0 and 1 of (2, N) arrays
+        self.filters = CommandFilter.over_lanes([[c.attitude.filters[i] for c in ctrls] for i in (0, 1)])
         pos, alloc = [c.position for c in ctrls], [c.allocator for c in ctrls]
         self.vehicle = {
             "mass": stack([p.mass for p in pos]), "g": stack([p.g for p in pos]),
@@ -442,4 +413,4 @@ class BatchController(Lanes):
 
 
 __all__ = ["BatchController", "BatchCommand", "BatchObserver", "BatchFxtESO", "BatchNESO", "BatchSlidingLaws",
-           "BatchCommandFilters", "allocate", "wrap_pi", "sig_half", "clamp"]
+           "allocate", "wrap_pi", "sig_half", "clamp"]

@@ -173,8 +173,8 @@ class CoefficientTable:
 
     Keys are ln Δτ on the 1/256 grid (docs/wind.md); column ``key - base`` holds
     :func:`~sitl_plant.wind.discrete_coefficients` of that key, filled once on first use. The coefficients depend
-    on the key only, so one table serves every lane whatever its airspeed and altitude. (A paper flight spans
-    about 1500 keys; any finite Δτ has |key| < 191 000, so the table stays below 70 MB whatever happens.)
+    on the key only, so one table serves every lane whatever its airspeed and altitude. (Paper flights span
+    under 3000 keys; any finite Δτ has |key| < 191 000, so the table stays below 70 MB whatever happens.)
     """
 
     def __init__(self, filters, width: int):

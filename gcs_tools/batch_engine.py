@@ -7,9 +7,9 @@ configuration and random streams, and its record holds the floats the scalar eng
 bit for bit), so :func:`gcs_tools.metrics.flight_metrics` serves both engines.
 
 Flights that stop -- diverged (a non-finite state in the plant or the controller, or a non-finite measurement,
-which the scalar controller refuses with an error) or crashed (a
-:class:`CrashRule`) -- are frozen: dropped from the batch at that tick, their record rows after it NaN, their
-``status`` saying why and when; the others fly on unaffected.
+which the scalar controller refuses with an error) or crashed (a :class:`CrashRule`) -- are frozen: dropped from
+the batch at that tick, their record rows after it NaN, their ``status`` saying why and when; the others fly on
+unaffected.
 """
 
 from __future__ import annotations
@@ -83,6 +83,8 @@ def fly_batch(plant_configs: Sequence[PlantConfig], autopilot_configs: Sequence[
         trajectories = [PaperTrajectory()] * n_flights
     elif len(trajectories) != n_flights:
         raise ValueError(f"trajectories: need one per plant config ({n_flights}), got {len(trajectories)}")
+    if not (duration_s > 0.0 and math.isfinite(duration_s)):
+        raise ValueError(f"duration_s: must be a finite number > 0 (got {duration_s!r})")
     if record not in ("full", "metrics"):
         raise ValueError(f"record: must be 'full' or 'metrics' (got {record!r})")
     groups: dict[tuple, list[int]] = {}
@@ -104,16 +106,19 @@ def fly_batch(plant_configs: Sequence[PlantConfig], autopilot_configs: Sequence[
 def _reference_tables(trajectories: Sequence, n: int, dt: float):
     """Per distinct trajectory, its samples at t_k = k dt by its own ``sample`` (as the scalar engine):
     (index of each flight's trajectory, dict of arrays (n_traj, n, ...))."""
+    seen: dict = {}
     distinct: list = []
     index = []
     for traj in trajectories:
-        for j, known in enumerate(distinct):
-            if known is traj or known == traj:
-                index.append(j)
-                break
-        else:
+        try:
+            hash(traj)
+            key = ("value", traj)
+        except TypeError:  # unhashable: by identity
+            key = ("id", id(traj))
+        if key not in seen:
+            seen[key] = len(distinct)
             distinct.append(traj)
-            index.append(len(distinct) - 1)
+        index.append(seen[key])
     tables = {"position": np.empty((len(distinct), n, 3)), "velocity": np.empty((len(distinct), n, 3)),
               "acceleration": np.empty((len(distinct), n, 3)), "yaw": np.empty((len(distinct), n, 3))}
     for j, traj in enumerate(distinct):

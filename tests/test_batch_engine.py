@@ -142,6 +142,8 @@ def test_bad_input_names_the_field():
         fly_batch([_plant(0)], [_pilot(controller={"rate_hz": 50.0})], 1.0)
     with pytest.raises(ValueError, match="record"):
         fly_batch([_plant(0)], [_pilot()], 1.0, record="some")
+    with pytest.raises(ValueError, match="duration_s"):
+        fly_batch([_plant(0)], [_pilot()], -1.0)
 
 
 # --- the vectorised pieces where the paper flight does not go ----------------------------------------------------

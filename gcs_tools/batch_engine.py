@@ -24,6 +24,7 @@ import numpy as np
 from autopilot.config import AutopilotConfig
 from autopilot.control.batch import BatchController
 from autopilot.guidance.trajectory import PaperTrajectory
+from gcs_tools.flightlogs import record_time_s
 from gcs_tools.metrics import FlightRecord
 from sitl_plant.batch import BatchPlant
 from sitl_plant.config import PlantConfig
@@ -210,7 +211,7 @@ def _fly_group(plant_configs, autopilot_configs, duration_s, trajectories, crash
     for i, (_, _, t_end) in status.items():  # rows after a flight stopped: NaN
         rec.blank(i, int(round(t_end / dt)))
     wall_share = (time.perf_counter() - wall0) / n_lanes
-    t_s = np.arange(n) * dt
+    t_s = record_time_s(np.rint(np.arange(n) * 1e6 / plant_configs[0].sim.control_rate_hz))  # as the logs give it
     t_s.flags.writeable = False
     empty = {f: np.empty((0, w)) if w > 1 else np.empty(0) for f, w in FULL_FIELDS.items() if f not in rec.arrays}
     out = []

@@ -133,13 +133,19 @@ def record_columns(prefix: str) -> tuple[str, ...]:
     return tuple(dict.fromkeys(n[len(head):] for n in names if n.startswith(head)))
 
 
+def record_time_s(t_us: np.ndarray) -> np.ndarray:
+    """A record's time axis from its ticks' HIL times (µs): seconds since the first tick."""
+    t_s = np.asarray(t_us, dtype=float) * 1e-6
+    return t_s - t_s[0]
+
+
 def record_from_logs(flight: dict[str, np.ndarray]) -> FlightRecord:
     """Map the merged plant + autopilot columns onto a FlightRecord (row k: state at t_k)."""
     def stack(names: tuple[str, ...]) -> np.ndarray:
         return flight[names[0]] if len(names) == 1 else np.column_stack([flight[n] for n in names])
 
     fields = {name: stack(cols) for name, cols in _RECORD_FIELDS.items()}
-    return FlightRecord(t_s=flight["t_s"] - flight["t_s"][0], disturbance_true=stack(_ACC_MEAN) - stack(_NOMINAL),
+    return FlightRecord(t_s=record_time_s(flight["t_us"]), disturbance_true=stack(_ACC_MEAN) - stack(_NOMINAL),
                         **fields)
 
 
@@ -148,5 +154,6 @@ def load_record(directory: str | Path) -> FlightRecord:
     return record_from_logs(load_flight(directory))
 
 
-__all__ = ["load_flight", "load_record", "merge_tables", "record_columns", "record_from_logs", "read_csv",
+__all__ = ["load_flight", "load_record", "merge_tables", "record_columns", "record_from_logs", "record_time_s",
+           "read_csv",
            "columns", "SOURCES"]

@@ -126,6 +126,31 @@ def flight_metrics(rec: FlightRecord) -> dict:
     }
 
 
+#: A flight has diverged when a sample is not finite, the vehicle tilts past 90° or the position error exceeds this.
+DIVERGED_POSITION_ERROR_M = 10.0
+#: A flight has crashed when it is back on the ground (z ≥ 0, NED) after having climbed above this height.
+CRASH_CLIMB_HEIGHT_M = 0.5
+
+
+def tilt_rad(euler_rad: np.ndarray) -> np.ndarray:
+    """Angle between the body z axis and the vertical, arccos(cos φ cos θ), per row of (roll, pitch, yaw)."""
+    e = np.asarray(euler_rad, dtype=float)
+    return np.arccos(np.clip(np.cos(e[:, 0]) * np.cos(e[:, 1]), -1.0, 1.0))
+
+
+def flight_outcome(rec: FlightRecord) -> dict:
+    """Max tilt and the crashed / diverged flags of one flight (thresholds above)."""
+    finite = all(np.all(np.isfinite(a)) for a in (rec.position_true, rec.euler_true, rec.thrust_n, rec.torque_nm))
+    tilt = tilt_rad(rec.euler_true)
+    error = np.linalg.norm(rec.position_true - rec.position_ref, axis=1)
+    z = rec.position_true[:, 2]
+    climbed = np.flatnonzero(z < -CRASH_CLIMB_HEIGHT_M)
+    crashed = bool(climbed.size and np.any(z[climbed[0]:] >= -1e-9))
+    max_tilt = float(np.nanmax(tilt)) if len(tilt) else 0.0
+    diverged = not finite or max_tilt >= np.pi / 2 or bool(np.nanmax(error) > DIVERGED_POSITION_ERROR_M)
+    return {"max_tilt_rad": max_tilt, "crashed": crashed, "diverged": diverged}
+
+
 def summarize(runs: list[dict]) -> dict:
     """Mean and sample standard deviation of every numeric leaf over several metrics dicts."""
 

@@ -7,7 +7,7 @@ are ``SITL_PLANT_<SECTION>__<FIELD>`` (e.g. ``SITL_PLANT_WIND__INTENSITY=moderat
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from sitl_common.config import ConfigError, check, check_positive, load
@@ -85,14 +85,29 @@ class SensorParams:
     home_alt_m: float = 488.0
     temperature_c: float = 15.0
     mag_field_ned_gauss: tuple[float, float, float] = (0.21, 0.015, 0.43)  # near Zurich
+    # multiplies every noise mean and standard deviation above (y - truth scales by it); 0 = perfect sensors
+    noise_scale: float = 1.0
 
     def validate(self) -> None:
+        check_positive(self, "noise_scale", allow_zero=True)
         check_positive(self, "position_noise_std_m", "attitude_noise_std_rad", "gyro_noise_std_rad_s",
                        "accel_noise_std_mps2", "baro_noise_std_hpa", "mag_noise_std_gauss",
                        "gps_noise_std_m", "gps_velocity_noise_std_mps", allow_zero=True)
         check_positive(self, "gps_rate_hz")
         check(-90.0 <= self.home_lat_deg <= 90.0, "home_lat_deg", "must be within [-90, 90]", self.home_lat_deg)
         check(-180.0 <= self.home_lon_deg <= 180.0, "home_lon_deg", "must be within [-180, 180]", self.home_lon_deg)
+
+    def scaled_noise(self) -> "SensorParams":
+        """These parameters with every noise mean and sd multiplied by ``noise_scale`` (then 1)."""
+        if self.noise_scale == 1.0:
+            return self
+        return replace(self, noise_scale=1.0, **{name: getattr(self, name) * self.noise_scale
+                                                 for name in _NOISE_FIELDS})
+
+
+_NOISE_FIELDS = ("position_noise_mean_m", "position_noise_std_m", "attitude_noise_mean_rad", "attitude_noise_std_rad",
+                 "gyro_noise_std_rad_s", "accel_noise_std_mps2", "baro_noise_std_hpa", "mag_noise_std_gauss",
+                 "gps_noise_std_m", "gps_velocity_noise_std_mps")
 
 
 @dataclass(frozen=True)

@@ -93,7 +93,7 @@ class Sensors:
 
     def __init__(self, params: SensorParams, rng: np.random.Generator, gravity_mps2: float = 9.81):
         params.validate()
-        self.params = params
+        self.params = params = params.scaled_noise()
         self.gravity_mps2 = float(gravity_mps2)
         self._rng = rng
         self._rows: list[list[float]] = []

@@ -147,3 +147,19 @@ def test_same_seed_same_stream_different_seed_different_stream():
 
     assert np.array_equal(stream(11), stream(11))
     assert not np.any(stream(11)[:, :3] == stream(12)[:, :3])
+
+
+def test_noise_scale_multiplies_every_noise_signal_and_zero_gives_the_truth():
+    truth = make_truth(euler=(0.1, -0.2, 0.3), omega=(0.3, -0.2, 0.1))
+    base = sample_many(Sensors(SensorParams(), np.random.default_rng(9)), truth, 500)
+    doubled = sample_many(Sensors(SensorParams(noise_scale=2.0), np.random.default_rng(9)), truth, 500)
+    exact = sample_many(Sensors(SensorParams(noise_scale=0.0), np.random.default_rng(9)), truth, 5)
+    for field in ("position_ned_m", "euler_rad", "gyro_rad_s"):
+        true = {"position_ned_m": truth.position_ned_m, "euler_rad": truth.euler_rad,
+                "gyro_rad_s": truth.omega_body_rad_s}[field]
+        e1 = np.array([getattr(m, field) for m in base]) - true
+        e2 = np.array([getattr(m, field) for m in doubled]) - true
+        np.testing.assert_allclose(e2, 2.0 * e1, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose([getattr(m, field) for m in exact], [true] * 5, rtol=0, atol=1e-15)
+    with pytest.raises(Exception, match="noise_scale"):
+        Sensors(SensorParams(noise_scale=-1.0), np.random.default_rng(0))

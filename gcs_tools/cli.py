@@ -23,6 +23,8 @@ COMMAND_MODULES = (
     "gcs_tools.mission_cmd",
     "gcs_tools.vehicle_cmd",
     "gcs_tools.up",
+    "gcs_tools.sweep",
+    "gcs_tools.tune",
 )
 
 

@@ -4,6 +4,7 @@ summary.md and the envelope figures (docs/monte-carlo.md)."""
 from __future__ import annotations
 
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -98,6 +99,9 @@ def precheck(grid: Grid, controllers: list[str], duration_s: float) -> list[str]
 
 # -- the command ----------------------------------------------------------------------------------------------------
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
 def run(args) -> int:
     controllers = parse_controllers(args.controllers)
     if args.seeds < 1:
@@ -115,13 +119,14 @@ def run(args) -> int:
     console = Console(stderr=True)
     for warning in precheck(grid, controllers, args.duration)[:5]:
         console.print(f"[yellow]warning:[/] {warning}", highlight=False)
-    out.mkdir(parents=True, exist_ok=True)
     runner = SweepRunner(args.scheduler, args.workers, args.engine, args.batch_size,
                          logs_dir=out / "logs" if args.keep_logs else None)
+    out.mkdir(parents=True, exist_ok=True)
     console.print(f"{len(specs)} flights ({len(controllers)} controllers × {len(grid.points)} grid points × "
                   f"{args.seeds} seeds, {args.duration:g} s each); {len(specs) - len(todo)} already in {out}, "
                   f"{len(todo)} to fly", highlight=False)
     flown, failed, interrupted = [], 0, False
+    signal.signal(signal.SIGTERM, _interrupt)  # a batch system's stop: finish the files like Ctrl-C
     t0 = time.perf_counter()
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[failed]}"),
                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())

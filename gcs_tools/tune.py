@@ -54,11 +54,11 @@ class GainGroup:
 
 
 #: The tuned gains per controller, each a factor on the paper's value, log-uniform within [low, high].
+_SURFACES = (GainGroup("lam_xy", "asmc", (("lam", 1),), _XY, 0.25, 4.0),  # λ of every sliding surface
+             GainGroup("lam_z", "asmc", (("lam", 1),), _Z, 0.25, 4.0),
+             GainGroup("lam_rp", "asmc", (("lam", 1),), _RP, 0.25, 4.0))
 GAIN_GROUPS = {
-    "asmc": (
-        GainGroup("lam_xy", "asmc", (("lam", 1),), _XY, 0.25, 4.0),
-        GainGroup("lam_z", "asmc", (("lam", 1),), _Z, 0.25, 4.0),
-        GainGroup("lam_rp", "asmc", (("lam", 1),), _RP, 0.25, 4.0),
+    "asmc": _SURFACES + (
         GainGroup("k2_xy", "asmc", (("k2", 1),), _XY, 0.25, 4.0),
         GainGroup("k2_z", "asmc", (("k2", 1),), _Z, 0.25, 4.0),
         GainGroup("k2_rp", "asmc", (("k2", 1),), _RP, 0.25, 4.0),
@@ -68,10 +68,7 @@ GAIN_GROUPS = {
         GainGroup("fxteso_bandwidth_xyz", "fxteso", _BANDWIDTH_FXTESO, _XYZ, 0.5, 2.0),
         GainGroup("fxteso_bandwidth_att", "fxteso", _BANDWIDTH_FXTESO, _ATT, 0.5, 2.0),
     ),
-    "neso": (
-        GainGroup("lam_xy", "asmc", (("lam", 1),), _XY, 0.25, 4.0),
-        GainGroup("lam_z", "asmc", (("lam", 1),), _Z, 0.25, 4.0),
-        GainGroup("lam_rp", "asmc", (("lam", 1),), _RP, 0.25, 4.0),
+    "neso": _SURFACES + (
         GainGroup("zeta3_xy", "neso", (("zeta3", 1),), _XY, 0.25, 4.0),
         GainGroup("zeta3_z", "neso", (("zeta3", 1),), _Z, 0.25, 4.0),
         GainGroup("neso_bandwidth_xyz", "neso", _BANDWIDTH_NESO, _XYZ, 0.5, 2.0),

@@ -1,10 +1,12 @@
 """`sitl sweep` (issue 13 §1): real LocalClusters, the real `sitl fly` as the reference, real interruptions."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
@@ -160,3 +162,37 @@ def test_engine_batch_without_the_batch_engine_is_one_clear_line(tmp_path):
     proc = sitl("sweep", "--engine", "batch", "--seeds", "1", "--out", str(tmp_path / "o"), check=False, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip() == "sitl: error: --engine batch: batch engine not available (no gcs_tools.batch_engine)"
+
+
+def test_sweep_runs_unchanged_on_an_existing_dask_cluster(tmp_path):
+    """A scheduler and a worker started by hand (`dask scheduler`, `dask worker`): --scheduler, then the env."""
+    bin_dir = Path(sys.executable).parent
+    info = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([str(bin_dir / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--dashboard-address", ":0", "--scheduler-file", str(info)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.monotonic() + 60
+        while not info.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        worker = subprocess.Popen([str(bin_dir / "dask"), "worker", "--scheduler-file", str(info), "--nworkers", "1",
+                                   "--nthreads", "1", "--no-dashboard"], stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
+        procs.append(worker)
+        address = json.loads(info.read_text())["address"]
+        out = tmp_path / "sweep"
+        args = ["sweep", "--controllers", "asmc-nodc", "--duration", "2", "--out", str(out), "--no-plots"]
+        sitl(*args, "--seeds", "2", "--scheduler", address)
+        env_run = subprocess.run([sys.executable, "-m", "gcs_tools.cli", *args, "--seeds", "3", "--resume"],
+                                 capture_output=True, text=True, timeout=300,
+                                 env={**os.environ, "DASK_SCHEDULER_ADDRESS": address})
+        assert env_run.returncode == 0, env_run.stderr[-3000:]
+        assert "flew 1 flights" in env_run.stdout
+        rows = journal_rows(out)
+        assert [r["seed"] for r in rows][2:] == [2] and all(r["ok"] for r in rows)
+        workers = {r["worker"] for r in rows}
+        assert len(workers) == 1 and not workers & {f"{os.uname().nodename}:{p.pid}" for p in procs[:1]}
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            p.wait(timeout=30)

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -196,3 +197,30 @@ def test_sweep_runs_unchanged_on_an_existing_dask_cluster(tmp_path):
         for p in reversed(procs):
             p.terminate()
             p.wait(timeout=30)
+
+
+def test_batch_chunks_give_the_scalar_engines_rows(monkeypatch):
+    """The batch task's plumbing (chunk → configs → fly_batch → one row per flight by the same flight_row), with a
+    loop of fly_inprocess standing in for the vectorised engine, which flags flight 1 as diverged."""
+    from gcs_tools.inprocess import fly_inprocess
+    from gcs_tools.sweep_engine import fly_batch_chunk, fly_scalar
+
+    def fly_batch(plant_configs, autopilot_configs, duration_s=60.0, trajectories=None):
+        records = [fly_inprocess(p, a, duration_s, t).record
+                   for p, a, t in zip(plant_configs, autopilot_configs, trajectories)]
+        return records, [i == 1 for i in range(len(records))]
+
+    monkeypatch.setitem(sys.modules, "gcs_tools.batch_engine", types.SimpleNamespace(fly_batch=fly_batch))
+    specs = [FlightSpec("fxteso-asmc", 0, 2.0), FlightSpec("asmc-nodc", 1, 2.0),
+             FlightSpec("neso-asmc", 2, 2.0, (("plant.sim.plant_rate_hz", 150.0),)),  # not a multiple of 100 Hz
+             FlightSpec("neso-asmc", 3, 2.0, (("w20_kt", 15),))]
+    batch, scalar = fly_batch_chunk(specs), fly_scalar(specs)
+    assert [r["flight_id"] for r in batch] == [s.flight_id for s in specs]
+    for b, s in zip(batch, scalar):
+        assert b["engine"] == "batch" and s["engine"] == "scalar"
+        assert b["error"] == s["error"]
+        for name in ("position_rmse_x", "position_itae_z", "disturbance_rmse_y", "thrust_norm", "max_tilt_deg"):
+            assert b[name] == s[name] or (b[name] != b[name] and s[name] != s[name])  # equal, or both NaN
+    assert batch[1]["diverged"] and not batch[1]["ok"] and not scalar[1]["diverged"]
+    assert batch[2]["error"].startswith("ConfigError: plant.sim.plant_rate_hz") and batch[2]["error_kind"] == "flight"
+    assert batch[0]["ok"] and batch[3]["ok"]

@@ -99,6 +99,10 @@ def precheck(grid: Grid, controllers: list[str], duration_s: float) -> list[str]
 
 # -- the command ----------------------------------------------------------------------------------------------------
 
+def _n(count: int, noun: str) -> str:
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
 def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
@@ -122,9 +126,9 @@ def run(args) -> int:
     runner = SweepRunner(args.scheduler, args.workers, args.engine, args.batch_size,
                          logs_dir=out / "logs" if args.keep_logs else None)
     out.mkdir(parents=True, exist_ok=True)
-    console.print(f"{len(specs)} flights ({len(controllers)} controllers × {len(grid.points)} grid points × "
-                  f"{args.seeds} seeds, {args.duration:g} s each); {len(specs) - len(todo)} already in {out}, "
-                  f"{len(todo)} to fly", highlight=False)
+    console.print(f"{len(specs)} flights ({_n(len(controllers), 'controller')} × {_n(len(grid.points), 'grid point')}"
+                  f" × {_n(args.seeds, 'seed')}, {args.duration:g} s each); {len(specs) - len(todo)} already in {out},"
+                  f" {len(todo)} to fly", highlight=False)
     flown, failed, interrupted = [], 0, False
     signal.signal(signal.SIGTERM, _interrupt)  # a batch system's stop: finish the files like Ctrl-C
     t0 = time.perf_counter()
@@ -133,7 +137,7 @@ def run(args) -> int:
     try:
         with runner, (out / JOURNAL).open("a") as journal, \
                 Progress(*columns, console=console, disable=not console.is_terminal) as progress:
-            task = progress.add_task(f"flying on {runner.n_workers} workers", total=len(todo), failed="")
+            task = progress.add_task(f"flying on {_n(runner.n_workers, 'worker')}", total=len(todo), failed="")
             for row in runner.fly(todo):
                 journal.write(json.dumps(row) + "\n")
                 journal.flush()

@@ -126,7 +126,7 @@ def run(args) -> int:
     runner = SweepRunner(args.scheduler, args.workers, args.engine, args.batch_size,
                          logs_dir=out / "logs" if args.keep_logs else None)
     out.mkdir(parents=True, exist_ok=True)
-    console.print(f"{len(specs)} flights ({_n(len(controllers), 'controller')} × {_n(len(grid.points), 'grid point')}"
+    console.print(f"{_n(len(specs), 'flight')} ({_n(len(controllers), 'controller')} × {_n(len(grid.points), 'grid point')}"
                   f" × {_n(args.seeds, 'seed')}, {args.duration:g} s each); {len(specs) - len(todo)} already in {out},"
                   f" {len(todo)} to fly", highlight=False)
     flown, failed, interrupted = [], 0, False
@@ -151,7 +151,7 @@ def run(args) -> int:
     write_tables(rows, out)
     (out / "summary.md").write_text(summary_markdown(rows))
     figures = [] if args.no_plots or not rows else write_figures(rows, out)
-    print(f"flew {len(flown)} flights in {wall:.1f} s ({60 * len(flown) / max(wall, 1e-9):.0f} per minute); "
+    print(f"flew {_n(len(flown), 'flight')} in {wall:.1f} s ({60 * len(flown) / max(wall, 1e-9):.0f} per minute); "
           f"{sum(not r['ok'] for r in rows)} of {len(rows)} rows failed (crashed, diverged or error)")
     print(f"wrote {out / 'results.parquet'}, {out / 'results.csv'}, {out / 'summary.md'}"
           + "".join(f", {p}" for p in figures))

@@ -83,7 +83,7 @@ def test_resume_after_an_interruption_flies_nothing_twice(tmp_path):
     assert journal_rows(out) == before
 
     resumed = sitl(*args, "--resume")
-    assert f"flew {12 - len(before)} flights" in resumed.stdout
+    assert f"flew {12 - len(before)} flight" in resumed.stdout
     after = journal_rows(out)
     assert len(after) == 12 and len({r["flight_id"] for r in after}) == 12
     assert after[:len(before)] == before  # the first rows untouched (same finish times)
@@ -188,7 +188,7 @@ def test_sweep_runs_unchanged_on_an_existing_dask_cluster(tmp_path):
                                  capture_output=True, text=True, timeout=300,
                                  env={**os.environ, "DASK_SCHEDULER_ADDRESS": address})
         assert env_run.returncode == 0, env_run.stderr[-3000:]
-        assert "flew 1 flights" in env_run.stdout
+        assert "flew 1 flight in" in env_run.stdout
         rows = journal_rows(out)
         assert [r["seed"] for r in rows][2:] == [2] and all(r["ok"] for r in rows)
         workers = {r["worker"] for r in rows}

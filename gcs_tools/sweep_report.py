@@ -169,29 +169,38 @@ def write_figures(rows: list[dict], out: Path) -> list[Path]:
 
     w20s = _distinct(done, "w20_kt")
     if len(w20s) > 1:
-        fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharex=True)
-        for ax, a in zip(axes, AXES):
-            for c in controllers:
-                by_w = [_array([r for r in done if r["controller"] == c and round(r["w20_kt"], 9) == w],
-                               f"position_rmse_{a}") for w in w20s]
-                pct = np.array([np.nanpercentile(v, (10, 25, 50, 75, 90)) if np.isfinite(v).any()
-                                else [math.nan] * 5 for v in by_w])
-                ax.fill_between(w20s, pct[:, 0], pct[:, 4], color=colors[c], alpha=0.15, lw=0)
-                ax.fill_between(w20s, pct[:, 1], pct[:, 3], color=colors[c], alpha=0.3, lw=0)
-                ax.plot(w20s, pct[:, 2], "o-", color=colors[c], label=c)
-            ax.set_title(f"position RMSE, {a} axis")
+        # one row of panels per mass error when it takes a few values (its effect would blur the bands), else pooled
+        masses = _distinct(done, "mass_error")
+        panel_rows = [(f"mass error {100 * m:+.1f} %", [r for r in done if round(r["mass_error"], 9) == m])
+                      for m in masses] if 1 < len(masses) <= 4 else [("", done)]
+        shown = ("w20_kt", "mass_error") if panel_rows[0][0] else ("w20_kt",)
+        fig, grid = plt.subplots(len(panel_rows), 3, figsize=(13, 0.6 + 3.4 * len(panel_rows)), sharex=True,
+                                 sharey="col", squeeze=False)
+        for axes, (row_label, subset) in zip(grid, panel_rows):
+            for ax, a in zip(axes, AXES):
+                for c in controllers:
+                    by_w = [_array([r for r in subset if r["controller"] == c and round(r["w20_kt"], 9) == w],
+                                   f"position_rmse_{a}") for w in w20s]
+                    pct = np.array([np.nanpercentile(v, (10, 25, 50, 75, 90)) if np.isfinite(v).any()
+                                    else [math.nan] * 5 for v in by_w])
+                    ax.fill_between(w20s, pct[:, 0], pct[:, 4], color=colors[c], alpha=0.15, lw=0)
+                    ax.fill_between(w20s, pct[:, 1], pct[:, 3], color=colors[c], alpha=0.3, lw=0)
+                    ax.plot(w20s, pct[:, 2], "o-", color=colors[c], label=c)
+                ax.set_title(f"{a} axis" + (f", {row_label}" if row_label else ""), fontsize=10)
+                ax.set_xticks(w20s)
+                ax.grid(True, alpha=0.4)
+            axes[0].set_ylabel("position RMSE [m]")
+        for ax in grid[-1]:
             ax.set_xlabel("W20 [kt]")
-            ax.set_xticks(w20s)
-            ax.grid(True, alpha=0.4)
-        axes[0].set_ylabel("RMSE [m]")
-        axes[0].legend(title="median; bands 25–75 %, 10–90 %", fontsize=8, title_fontsize=8)
+        grid[0][0].legend(title="median; bands 25–75 %, 10–90 %", fontsize=8, title_fontsize=8)
         fig.suptitle(f"Position RMSE vs turbulence W20 ({len(done)} flights{_duration_note(done)}"
-                     f"{_pooled_note(done, ('w20_kt',))})")
+                     f"{_pooled_note(done, shown)})")
         paths.append(_save(fig, out / FIGURES[0], plt))
 
     masses, winds = _distinct(rows, "mass_error"), _distinct(rows, "w20_kt")
     if len(masses) > 1 or len(winds) > 1:
-        fig, axes = plt.subplots(1, len(controllers), figsize=(4.2 * len(controllers) + 1.2, 4.0), squeeze=False)
+        fig, axes = plt.subplots(1, len(controllers), figsize=(4.0 * len(controllers) + 1.5, 4.0), squeeze=False,
+                                 layout="constrained")
         for ax, c in zip(axes[0], controllers):
             share = np.full((len(winds), len(masses)), math.nan)
             count = np.zeros_like(share, dtype=int)
@@ -210,7 +219,7 @@ def write_figures(rows: list[dict], out: Path) -> list[Path]:
             ax.set_xlabel("mass error of the autopilot's model [%]")
             ax.set_title(c)
         axes[0][0].set_ylabel("W20 [kt]")
-        fig.colorbar(im, ax=axes[0].tolist(), label="flights held [%] (no crash, divergence or error)", shrink=0.9)
+        fig.colorbar(im, ax=axes[0].tolist(), label="flights held [%]\n(no crash, divergence or error)", shrink=0.9)
         fig.suptitle(f"Flights held per mass error and W20 ({len(rows)} flights{_duration_note(rows)}"
                      f"{_pooled_note(rows, ('w20_kt', 'mass_error'))})")
         paths.append(_save(fig, out / FIGURES[1], plt, tight=False))

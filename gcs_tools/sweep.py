@@ -99,12 +99,34 @@ def precheck(grid: Grid, controllers: list[str], duration_s: float) -> list[str]
 
 # -- the command ----------------------------------------------------------------------------------------------------
 
+def fly_into_journal(runner: SweepRunner, todo: list[FlightSpec], journal_path: Path,
+                     console: Console) -> tuple[list[dict], bool]:
+    """Fly ``todo``, appending each row to the journal as it lands, with a progress bar; (rows, interrupted)."""
+    flown, failed = [], 0
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[failed]}"),
+               TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+    try:
+        with runner, journal_path.open("a") as journal, \
+                Progress(*columns, console=console, disable=not console.is_terminal) as progress:
+            task = progress.add_task(f"flying on {_n(runner.n_workers, 'worker')}", total=len(todo), failed="")
+            for row in runner.fly(todo):
+                journal.write(json.dumps(row) + "\n")
+                journal.flush()
+                flown.append(row)
+                failed += not row["ok"]
+                progress.update(task, advance=1, failed=f"{failed} failed" if failed else "")
+    except KeyboardInterrupt:
+        return flown, True
+    return flown, False
+
+
 def _n(count: int, noun: str) -> str:
     return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
 def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
+
 
 def run(args) -> int:
     controllers = parse_controllers(args.controllers)
@@ -126,26 +148,12 @@ def run(args) -> int:
     runner = SweepRunner(args.scheduler, args.workers, args.engine, args.batch_size,
                          logs_dir=out / "logs" if args.keep_logs else None)
     out.mkdir(parents=True, exist_ok=True)
-    console.print(f"{_n(len(specs), 'flight')} ({_n(len(controllers), 'controller')} × {_n(len(grid.points), 'grid point')}"
-                  f" × {_n(args.seeds, 'seed')}, {args.duration:g} s each); {len(specs) - len(todo)} already in {out},"
-                  f" {len(todo)} to fly", highlight=False)
-    flown, failed, interrupted = [], 0, False
+    shape = f"{_n(len(controllers), 'controller')} × {_n(len(grid.points), 'grid point')} × {_n(args.seeds, 'seed')}"
+    console.print(f"{_n(len(specs), 'flight')} ({shape}, {args.duration:g} s each); {len(specs) - len(todo)} already "
+                  f"in {out}, {len(todo)} to fly", highlight=False)
     signal.signal(signal.SIGTERM, _interrupt)  # a batch system's stop: finish the files like Ctrl-C
     t0 = time.perf_counter()
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[failed]}"),
-               TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
-    try:
-        with runner, (out / JOURNAL).open("a") as journal, \
-                Progress(*columns, console=console, disable=not console.is_terminal) as progress:
-            task = progress.add_task(f"flying on {_n(runner.n_workers, 'worker')}", total=len(todo), failed="")
-            for row in runner.fly(todo):
-                journal.write(json.dumps(row) + "\n")
-                journal.flush()
-                flown.append(row)
-                failed += not row["ok"]
-                progress.update(task, advance=1, failed=f"{failed} failed" if failed else "")
-    except KeyboardInterrupt:
-        interrupted = True
+    flown, interrupted = fly_into_journal(runner, todo, out / JOURNAL, console) if todo else ([], False)
     wall = time.perf_counter() - t0
     rows = latest(existing + flown, specs)
     write_tables(rows, out)

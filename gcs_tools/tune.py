@@ -206,19 +206,21 @@ def table1_markdown(controller: str, before: list[dict], after: list[dict], seed
         return f"{s['mean']:.4g} ± {s['sd']:.2g}" if s["n"] else "–"
 
     paper = PAPER_TABLE1.get(controller)
-    lines = [f"# {controller}: paper gains vs tuned gains on held-out seeds",
-             "", f"Seeds {seeds[0]}…{seeds[-1]} ({len(seeds)} flights each, {duration_s:g} s; not used for tuning). "
-             f"Failed flights: paper gains {sum(not r['ok'] for r in before)}, tuned {sum(not r['ok'] for r in after)}.",
-             "", "| quantity | paper gains | tuned gains | change | paper, Table 1 |", "| --- | --- | --- | --- | --- |"]
+    failed = f"paper gains {sum(not r['ok'] for r in before)}, tuned {sum(not r['ok'] for r in after)}"
+    lines = [f"# {controller}: paper gains vs tuned gains on held-out seeds", "",
+             f"Seeds {seeds[0]}…{seeds[-1]} ({len(seeds)} flights each, {duration_s:g} s; not used for tuning). "
+             f"Failed flights: {failed}.", "",
+             "| quantity | paper gains | tuned gains | change | paper, Table 1 |", "| --- | --- | --- | --- | --- |"]
     for i, a in enumerate(AXES):
-        for metric in ("rmse", "iae", "itae"):
+        for metric, unit in (("rmse", "m"), ("iae", "m·s"), ("itae", "m·s²")):
             name = f"position_{metric}_{a}"
             ref = f"{paper['position_rmse'][i]}" if paper and metric == "rmse" else ""
-            lines.append(f"| position {metric.upper()} {a} [m] | {cell(before, name)} | {cell(after, name)} | "
+            lines.append(f"| position {metric.upper()} {a} [{unit}] | {cell(before, name)} | {cell(after, name)} | "
                          f"{_change(before, after, name)} | {ref} |")
     for name, label, k in (("thrust_norm", "‖T‖ [N]", 0), ("torque_norm", "‖τ‖ [N·m]", 1)):
         ref = f"{paper['control_norms'][k]}" if paper else ""
-        lines.append(f"| {label} | {cell(before, name)} | {cell(after, name)} | {_change(before, after, name)} | {ref} |")
+        lines.append(f"| {label} | {cell(before, name)} | {cell(after, name)} | {_change(before, after, name)} "
+                     f"| {ref} |")
     return "\n".join(lines) + "\n"
 
 

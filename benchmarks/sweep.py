@@ -1,6 +1,6 @@
 """`sitl sweep` scaling (issue 13 §1): flights per minute with 1 and 2 Dask workers, and the engine's overhead.
 
-    python -m benchmarks.sweep [--flights N] [--duration S] [--workers 1 2 ...]
+    python -m benchmarks.sweep [--flights N] [--duration S] [--workers 1 2 ...] [--repeat R]
 
 Three ways to fly the same N flights (fxteso-asmc, seeds 0..N-1, the paper's scenario), one after another in
 one sitting: a plain loop of ``fly_inprocess`` in this process (the reference), then the sweep engine on a
@@ -9,8 +9,10 @@ LocalCluster of 1 and of 2 single-threaded worker processes. Cluster start-up an
 
 - flights per minute for each, and the 2-worker / 1-worker ratio (target ≥ 1.8× on 2 cores);
 - the engine's overhead per flight: 1-worker wall time per flight minus the flight's own time
-  (``wall_time_s`` of its row: ``fly_inprocess`` alone), as a share of the flight's own time (target ≤ 5 %);
+  (``wall_time_s`` of its row: the ``fly_inprocess`` call), as a share of the flight's own time (target ≤ 5 %);
   it holds building the configs, the metrics and row, Dask's scheduling and the row's way back.
+
+The 1- and 2-worker runs alternate ``--repeat`` times (default 2) and the medians are compared.
 
 The machine is shared: compare figures measured in one run.
 """
@@ -52,28 +54,34 @@ def main() -> None:
     ap.add_argument("--flights", type=int, default=16)
     ap.add_argument("--duration", type=float, default=60.0, metavar="S")
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeat", type=int, default=2, help="rounds of (1, 2, ... workers), interleaved; medians")
     args = ap.parse_args()
     flights = specs(args.flights, args.duration)
     loop = plain_loop(flights)
     print(f"plain loop in one process: {args.flights} flights of {args.duration:g} s in {loop:.1f} s "
           f"-> {60 * args.flights / loop:.1f} flights/min")
-    per_minute = {}
-    for n in args.workers:
-        wall, rows = on_dask(n, flights)
-        assert all(r["ok"] for r in rows), [r["error"] for r in rows if r["error"]]
-        own = float(np.mean([r["wall_time_s"] for r in rows]))
-        per_minute[n] = 60 * len(rows) / wall
-        line = f"sweep engine, {n} worker{'s' if n > 1 else ''}: {wall:.1f} s -> {per_minute[n]:.1f} flights/min"
-        if n == 1:
-            overhead = wall / len(rows) - own
-            line += (f"; per flight {1e3 * wall / len(rows):.0f} ms, of which the flight itself {1e3 * own:.0f} ms: "
-                     f"engine overhead {1e3 * overhead:.1f} ms = {100 * overhead / own:.1f} % (target <= 5 %)")
-        print(line)
-    if 1 in per_minute:
-        for n in per_minute:
-            if n > 1:
-                print(f"scaling {n} workers / 1 worker: {per_minute[n] / per_minute[1]:.2f}x "
-                      f"(target >= 1.8x on 2 cores)")
+    per_minute: dict[int, list[float]] = {n: [] for n in args.workers}
+    overheads = []
+    for _ in range(args.repeat):
+        for n in args.workers:
+            wall, rows = on_dask(n, flights)
+            assert all(r["ok"] for r in rows), [r["error"] for r in rows if r["error"]]
+            per_minute[n].append(60 * len(rows) / wall)
+            line = (f"sweep engine, {n} worker{'s' if n > 1 else ''}: {wall:.1f} s "
+                    f"-> {per_minute[n][-1]:.1f} flights/min")
+            if n == 1:
+                own = float(np.mean([r["wall_time_s"] for r in rows]))
+                overhead = wall / len(rows) - own
+                overheads.append(overhead / own)
+                line += (f"; per flight {1e3 * wall / len(rows):.0f} ms, the flight itself {1e3 * own:.0f} ms: "
+                         f"engine overhead {1e3 * overhead:.1f} ms = {100 * overhead / own:.1f} %")
+            print(line, flush=True)
+    median = {n: float(np.median(v)) for n, v in per_minute.items()}
+    if overheads:
+        print(f"engine overhead per flight, median: {100 * np.median(overheads):.1f} % of the flight (target <= 5 %)")
+    for n in median:
+        if n > 1 and 1 in median:
+            print(f"scaling {n} workers / 1 worker (medians): {median[n] / median[1]:.2f}x (target >= 1.8x on 2 cores)")
 
 
 if __name__ == "__main__":

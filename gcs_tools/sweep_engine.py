@@ -110,11 +110,13 @@ def fly_scalar(specs: list[FlightSpec], logs_dir: str | None = None) -> list[dic
         t0 = time.perf_counter()
         try:
             plant, autopilot, trajectory = flight_configs(spec)
+            t1 = time.perf_counter()
             result = fly_inprocess(plant, autopilot, duration_s=spec.duration_s, trajectory=trajectory)
+            wall = time.perf_counter() - t1  # the flight's own time: fly_inprocess, its set-up included
         except Exception as exc:  # noqa: BLE001 -- any failure of one flight is that flight's row
             rows.append(error_row(spec, exc, "flight", "scalar", time.perf_counter() - t0))
             continue
-        rows.append(flight_row(spec, result.record, result.wall_time_s, "scalar"))
+        rows.append(flight_row(spec, result.record, wall, "scalar"))
         _write_log(logs_dir, spec, result.record)
     return rows
 

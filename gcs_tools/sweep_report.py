@@ -83,7 +83,11 @@ def stats(values: np.ndarray) -> dict[str, float]:
 
 
 def _fmt(x: float, digits: int = 4) -> str:
-    return "–" if not math.isfinite(x) else f"{x:.{digits}g}"
+    """``digits`` significant digits, but every digit before the point (1707, not 1.71e+03)."""
+    if not math.isfinite(x):
+        return "–"
+    before_point = int(math.floor(math.log10(abs(x)))) + 1 if x else 1
+    return f"{x:.{max(digits, before_point)}g}"
 
 
 def _cell(s: dict) -> str:

@@ -12,7 +12,9 @@ LocalCluster of 1 and of 2 single-threaded worker processes. Cluster start-up an
   (``wall_time_s`` of its row: the ``fly_inprocess`` call), as a share of the flight's own time (target ≤ 5 %);
   it holds building the configs, the metrics and row, Dask's scheduling and the row's way back.
 
-The 1- and 2-worker runs alternate ``--repeat`` times (default 2) and the medians are compared.
+The 1- and 2-worker runs alternate ``--repeat`` times (default 2) and the medians are compared. "Workers busy"
+(Σ flight times ÷ (wall × workers)) tells whether the engine keeps every worker fed: near 100 % with a ratio
+below 2× means the flights themselves ran slower, i.e. the cores were shared with other work.
 
 The machine is shared: compare figures measured in one run.
 """
@@ -69,12 +71,14 @@ def main() -> None:
             per_minute[n].append(60 * len(rows) / wall)
             line = (f"sweep engine, {n} worker{'s' if n > 1 else ''}: {wall:.1f} s "
                     f"-> {per_minute[n][-1]:.1f} flights/min")
+            own = float(np.mean([r["wall_time_s"] for r in rows]))
+            line += (f"; workers busy flying {100 * own * len(rows) / (wall * n):.0f} % of the time, "
+                     f"{1e3 * own:.0f} ms per flight")
             if n == 1:
-                own = float(np.mean([r["wall_time_s"] for r in rows]))
                 overhead = wall / len(rows) - own
                 overheads.append(overhead / own)
-                line += (f"; per flight {1e3 * wall / len(rows):.0f} ms, the flight itself {1e3 * own:.0f} ms: "
-                         f"engine overhead {1e3 * overhead:.1f} ms = {100 * overhead / own:.1f} %")
+                line += (f"; per flight {1e3 * wall / len(rows):.0f} ms in all: engine overhead "
+                         f"{1e3 * overhead:.1f} ms = {100 * overhead / own:.1f} %")
             print(line, flush=True)
     median = {n: float(np.median(v)) for n, v in per_minute.items()}
     if overheads:

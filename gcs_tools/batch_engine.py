@@ -25,7 +25,7 @@ from autopilot.config import AutopilotConfig
 from autopilot.control.batch import BatchController
 from autopilot.guidance.trajectory import PaperTrajectory
 from gcs_tools.flightlogs import record_time_s
-from gcs_tools.metrics import FlightRecord
+from gcs_tools.metrics import METRIC_FIELDS, FlightRecord
 from sitl_plant.batch import BatchPlant
 from sitl_plant.config import PlantConfig
 
@@ -34,7 +34,7 @@ from sitl_plant.config import PlantConfig
 FULL_FIELDS = {"position_true": 3, "position_est": 3, "position_meas": 3, "disturbance_true": 3,
                "disturbance_est": 3, "thrust_n": 1, "torque_nm": 3, "euler_true": 3, "euler_est": 3, "euler_ref": 3,
                "gain_k1": 6, "sigma": 6, "motor_speeds_rad_s": 4, "wind_ned_mps": 3}
-METRICS_FIELDS = ("position_true", "position_est", "disturbance_true", "disturbance_est", "thrust_n", "torque_nm")
+METRICS_FIELDS = METRIC_FIELDS
 
 
 @dataclass(frozen=True)

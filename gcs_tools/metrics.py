@@ -138,6 +138,12 @@ def tilt_rad(euler_rad: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(np.cos(e[:, 0]) * np.cos(e[:, 1]), -1.0, 1.0))
 
 
+#: The FlightRecord fields :func:`flight_metrics` and :func:`flight_outcome` read (besides ``t_s`` and
+#: ``position_ref``): what a record kept only for metrics must hold.
+METRIC_FIELDS = ("position_true", "position_est", "disturbance_true", "disturbance_est", "thrust_n", "torque_nm",
+                 "euler_true")
+
+
 def flight_outcome(rec: FlightRecord) -> dict:
     """Max tilt and the crashed / diverged flags of one flight (thresholds above)."""
     finite = all(np.all(np.isfinite(a)) for a in (rec.position_true, rec.euler_true, rec.thrust_n, rec.torque_nm))

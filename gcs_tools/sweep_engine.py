@@ -8,7 +8,6 @@ error (``error_kind = "flight"``); a task the cluster loses becomes rows with ``
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 import math
 import os
@@ -32,10 +31,6 @@ METRIC_COLUMNS = (
     + tuple(f"position_estimation_rmse_{a}" for a in AXES)
     + ("thrust_norm", "torque_norm", "max_tilt_deg"))
 FLAG_COLUMNS = ("ok", "crashed", "diverged")
-
-
-def batch_engine_available() -> bool:
-    return importlib.util.find_spec("gcs_tools.batch_engine") is not None
 
 
 # -- one row per flight ------------------------------------------------------------------------------------------
@@ -136,7 +131,7 @@ def fly_batch_chunk(specs: list[FlightSpec], logs_dir: str | None = None) -> lis
         t0 = time.perf_counter()
         try:
             result = fly_batch([b[2] for b in built], [b[3] for b in built], duration_s=specs[0].duration_s,
-                               trajectories=[b[4] for b in built])
+                               trajectories=[b[4] for b in built], record="full" if logs_dir else "metrics")
             records, diverged = _batch_result(result, len(built))
         except Exception as exc:  # noqa: BLE001 -- the chunk's flights share the failure
             wall = (time.perf_counter() - t0) / len(built)
@@ -149,17 +144,11 @@ def fly_batch_chunk(specs: list[FlightSpec], logs_dir: str | None = None) -> lis
     return [rows[i] for i in range(len(specs))]
 
 
-def _batch_result(result, n: int) -> tuple[list[FlightRecord], list[bool]]:
-    """``fly_batch``'s records and per-flight divergence flags: ``(records, flags)`` or records whose
-    ``extra["diverged"]`` holds the flag."""
-    if isinstance(result, tuple) and len(result) == 2:
-        records, flags = result
-    else:
-        records = result
-        flags = [bool(np.any(r.extra.get("diverged", False))) for r in records]
+def _batch_result(records, n: int) -> tuple[list[FlightRecord], list[bool]]:
+    """``fly_batch``'s records and per-flight divergence flags (a flight the engine stopped as non-finite)."""
     if len(records) != n:
         raise RuntimeError(f"batch engine returned {len(records)} records for {n} flights")
-    return list(records), [bool(f) for f in flags]
+    return list(records), [r.status.outcome == "diverged" for r in records]
 
 
 # -- the cluster ---------------------------------------------------------------------------------------------------
@@ -179,8 +168,6 @@ class SweepRunner:
                  batch_size: int = 256, logs_dir: str | Path | None = None):
         if engine not in ENGINES:
             raise ConfigError(f"--engine: must be one of {', '.join(ENGINES)} (got {engine!r})")
-        if engine == "batch" and not batch_engine_available():
-            raise ConfigError("--engine batch: batch engine not available (no gcs_tools.batch_engine)")
         if workers is not None and workers < 1:
             raise ConfigError(f"--workers: must be >= 1 (got {workers})")
         if batch_size < 1:
@@ -238,4 +225,4 @@ class SweepRunner:
 
 
 __all__ = ["ENGINES", "PARAMETER_COLUMNS", "METRIC_COLUMNS", "FLAG_COLUMNS", "SweepRunner", "flight_row",
-           "error_row", "fly_scalar", "fly_batch_chunk", "batch_engine_available", "default_workers"]
+           "error_row", "fly_scalar", "fly_batch_chunk", "default_workers"]

@@ -101,7 +101,7 @@ def test_the_metrics_record_gives_the_same_metrics_with_a_third_of_the_arrays():
     full, lean = fly_batch(plants, pilots, 3.0), fly_batch(plants, pilots, 3.0, record="metrics")
     for f, m in zip(full, lean):
         assert flight_metrics(f) == flight_metrics(m)
-        assert m.euler_true.shape == (0, 3) and m.sigma.shape == (0, 6)
+        assert m.euler_est.shape == (0, 3) and m.sigma.shape == (0, 6)
 
 
 def test_a_diverging_flight_is_frozen_and_flagged_and_the_others_fly_on_unaffected():

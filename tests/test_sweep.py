@@ -13,7 +13,6 @@ import pyarrow.parquet as pq
 import pytest
 
 from gcs_tools.metrics import AXES, METRIC_NAMES
-from gcs_tools.sweep_engine import batch_engine_available
 from gcs_tools.sweep_grid import FlightSpec, flight_configs, grid_from_dict
 from sitl_common.config import ConfigError
 
@@ -158,13 +157,6 @@ def test_grid_combinations_set_the_flights_configs():
         grid_from_dict({"axes": {"trajectory": {"omega_rad_s": [0.0]}}})
 
 
-@pytest.mark.skipif(batch_engine_available(), reason="the batch engine is installed")
-def test_engine_batch_without_the_batch_engine_is_one_clear_line(tmp_path):
-    proc = sitl("sweep", "--engine", "batch", "--seeds", "1", "--out", str(tmp_path / "o"), check=False, timeout=60)
-    assert proc.returncode == 2
-    assert proc.stderr.strip() == "sitl: error: --engine batch: batch engine not available (no gcs_tools.batch_engine)"
-
-
 def test_sweep_runs_unchanged_on_an_existing_dask_cluster(tmp_path):
     """A scheduler and a worker started by hand (`dask scheduler`, `dask worker`): --scheduler, then the env."""
     bin_dir = Path(sys.executable).parent
@@ -199,18 +191,11 @@ def test_sweep_runs_unchanged_on_an_existing_dask_cluster(tmp_path):
             p.wait(timeout=30)
 
 
-def test_batch_chunks_give_the_scalar_engines_rows(monkeypatch):
-    """The batch task's plumbing (chunk → configs → fly_batch → one row per flight by the same flight_row), with a
-    loop of fly_inprocess standing in for the vectorised engine, which flags flight 1 as diverged."""
-    from gcs_tools.inprocess import fly_inprocess
+def test_batch_chunks_give_the_scalar_engines_rows():
+    """The batch task (chunk → configs → the vectorised engine → one row per flight by the same flight_row) gives the
+    scalar engine's rows, flight for flight; a flight whose configs are refused is an error row in both."""
     from gcs_tools.sweep_engine import fly_batch_chunk, fly_scalar
 
-    def fly_batch(plant_configs, autopilot_configs, duration_s=60.0, trajectories=None):
-        records = [fly_inprocess(p, a, duration_s, t).record
-                   for p, a, t in zip(plant_configs, autopilot_configs, trajectories)]
-        return records, [i == 1 for i in range(len(records))]
-
-    monkeypatch.setitem(sys.modules, "gcs_tools.batch_engine", types.SimpleNamespace(fly_batch=fly_batch))
     specs = [FlightSpec("fxteso-asmc", 0, 2.0), FlightSpec("asmc-nodc", 1, 2.0),
              FlightSpec("neso-asmc", 2, 2.0, (("plant.sim.plant_rate_hz", 150.0),)),  # not a multiple of 100 Hz
              FlightSpec("neso-asmc", 3, 2.0, (("w20_kt", 15),))]
@@ -221,6 +206,5 @@ def test_batch_chunks_give_the_scalar_engines_rows(monkeypatch):
         assert b["error"] == s["error"]
         for name in ("position_rmse_x", "position_itae_z", "disturbance_rmse_y", "thrust_norm", "max_tilt_deg"):
             assert b[name] == s[name] or (b[name] != b[name] and s[name] != s[name])  # equal, or both NaN
-    assert batch[1]["diverged"] and not batch[1]["ok"] and not scalar[1]["diverged"]
     assert batch[2]["error"].startswith("ConfigError: plant.sim.plant_rate_hz") and batch[2]["error_kind"] == "flight"
-    assert batch[0]["ok"] and batch[3]["ok"]
+    assert batch[0]["ok"] and batch[1]["ok"] and batch[3]["ok"]

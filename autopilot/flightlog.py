@@ -11,15 +11,16 @@ observer, the sliding variables, the adaptive gains, thrust, torques, the four m
 
 The log holds no wall-clock values, so two lockstep runs with the same seed write identical files
 (timing goes to ``autopilot_timing.csv``, see :mod:`autopilot.timing`). Rows are formatted after the
-reply has been sent and written every ``flush_rows`` rows.
+reply has been sent and written every ``flush_rows`` rows. The writer is :class:`sitl_common.logfile.CsvLog`
+(the plant's too): a write error disables the log with one warning line, the flight goes on.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
 
 from autopilot.control.types import CHANNELS, Command, Measurement, Reference
+from sitl_common.logfile import CsvLog, Emit
 
 _XYZ = ("x", "y", "z")
 
@@ -83,51 +84,12 @@ def autopilot_row(t_us: int, armed: bool, valid: bool, ref: Reference | None, me
     return (t_us, int(armed), int(valid), *reference_values(ref), *measurement_values(meas), *command_values(cmd))
 
 
-class CsvLog:
-    """Header row, then rows formatted with one precompiled %-format; buffered, written every N rows."""
-
-    def __init__(self, path: str | Path, columns: Sequence[str], n_int_columns: int = 0,
-                 flush_rows: int = 500, float_format: str = "%.9g") -> None:
-        self.path = Path(path)
-        self.columns = tuple(columns)
-        self._format = ",".join(["%d"] * n_int_columns + [float_format] * (len(columns) - n_int_columns)) + "\n"
-        self._flush_rows = flush_rows
-        self._lines: list[str] = []
-        self.rows = 0
-        self._file = self.path.open("w", encoding="ascii", newline="")
-        self._file.write(",".join(self.columns) + "\n")
-
-    def append(self, row: tuple) -> None:
-        if len(row) != len(self.columns):
-            raise ValueError(f"{self.path.name}: row has {len(row)} values, header has {len(self.columns)}")
-        self._lines.append(self._format % row)
-        self.rows += 1
-        if len(self._lines) >= self._flush_rows:
-            self.flush()
-
-    def flush(self) -> None:
-        if self._file is not None and self._lines:
-            self._file.write("".join(self._lines))
-            self._lines.clear()
-
-    def close(self) -> None:
-        if self._file is not None:
-            self.flush()
-            self._file.close()
-            self._file = None
-
-    def __enter__(self) -> "CsvLog":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
 class FlightLog(CsvLog):
     """``autopilot.csv``: :func:`autopilot_row` rows under :data:`AUTOPILOT_COLUMNS`."""
 
-    def __init__(self, path: str | Path, flush_rows: int = 500) -> None:
-        super().__init__(path, AUTOPILOT_COLUMNS, len(INT_COLUMNS), flush_rows)
+    def __init__(self, path: str | Path, flush_rows: int = 500, emit: Emit | None = None) -> None:
+        super().__init__(path, AUTOPILOT_COLUMNS, flush_rows, eager=True, float_format="%.9g",
+                         n_int_columns=len(INT_COLUMNS), emit=emit)
 
     def log_tick(self, t_us: int, armed: bool, valid: bool, ref: Reference | None, meas: Measurement | None,
                  cmd: Command | None) -> None:

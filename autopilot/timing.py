@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sitl_common.logfile import Emit, LogFile
+
 PERCENTILES = {"p50": 50.0, "p90": 90.0, "p99": 99.0}
 TIMING_COLUMNS = ("t_us", "recv_ns", "computed_ns", "reply_ns", "compute_us", "reply_us")
 
@@ -91,12 +93,15 @@ class TickTimer:
             "period_error_ms": distribution(period_errors(recv * 1e-6, self.period_s * 1e3)),
         }
 
-    def write_csv(self, path: str | Path) -> None:
-        rows = self.table()
-        with open(path, "w", encoding="ascii") as fh:
-            fh.write(",".join(TIMING_COLUMNS) + "\n")
-            for t_us, recv, computed, reply in rows.tolist():
-                fh.write(f"{t_us},{recv},{computed},{reply},{(computed - recv) / 1e3:.3f},{(reply - recv) / 1e3:.3f}\n")
+    def write_csv(self, path: str | Path, emit: Emit | None = None) -> None:
+        """``autopilot_timing.csv``; a write error gives one warning line (through ``emit``), never raises."""
+        fh = LogFile(path, emit=emit)
+        fh.write(",".join(TIMING_COLUMNS) + "\n")
+        for t_us, recv, computed, reply in self.table().tolist():
+            if not fh.write(f"{t_us},{recv},{computed},{reply},{(computed - recv) / 1e3:.3f},"
+                            f"{(reply - recv) / 1e3:.3f}\n"):
+                break
+        fh.close()
 
 
 __all__ = ["PERCENTILES", "TIMING_COLUMNS", "distribution", "period_errors", "TickTimer"]

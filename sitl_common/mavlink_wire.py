@@ -15,7 +15,8 @@ prefers), several times faster than pymavlink's byte-wise ``MAVLink.parse_buffer
   (trailing zero bytes of the payload trimmed, at least one kept): :meth:`~FrameEncoder.frame` from the
   payload values in wire order (the fast path for a process's own messages), :meth:`~FrameEncoder.pack`
   from a pymavlink message object.
-- :class:`TlogWriter` — pymavlink's ``mavlogfile`` format (8-byte big-endian wall-clock µs + raw frame).
+- :class:`TlogWriter` — pymavlink's ``mavlogfile`` format (8-byte big-endian wall-clock µs + raw frame); a
+  write error disables it with one warning line (:mod:`sitl_common.logfile`), it never raises.
 - :class:`MavlinkSocket` — a non-blocking UDP socket drained in bounded bursts; everything valid that
   crosses it goes to the optional tlog, after the frame has been sent or handed on.
 - :func:`parse_host_port`, :func:`resolve_ipv4` — ``HOST:PORT`` arguments.
@@ -32,6 +33,8 @@ from operator import itemgetter
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_common.logfile import LogFile
 
 try:  # pymavlink itself prefers fastcrc when installed
     from fastcrc.crc16 import mcrf4xx as _mcrf4xx
@@ -289,23 +292,28 @@ class FrameEncoder:
 
 
 class TlogWriter:
-    """A MAVLink telemetry log in pymavlink's ``mavlogfile`` format: 8-byte big-endian µs UNIX time + frame."""
+    """A MAVLink telemetry log in pymavlink's ``mavlogfile`` format: 8-byte big-endian µs UNIX time + frame.
 
-    def __init__(self, path) -> None:
+    A :class:`~sitl_common.logfile.LogFile`: an error (full disk, …) disables it with one warning line
+    through ``emit``; :meth:`write` and :meth:`close` never raise."""
+
+    def __init__(self, path, emit: Callable[[str], None] | None = None) -> None:
         self.path = path
-        self._file = open(path, "wb", buffering=1 << 16)
+        self._file = LogFile(path, binary=True, emit=emit, buffering=1 << 16)
+
+    @property
+    def active(self) -> bool:
+        return self._file.active
 
     def write(self, frame: bytes, t_unix_us: int | None = None) -> None:
-        if self._file is None:
+        if not self._file.active:
             return
         if t_unix_us is None:
             t_unix_us = time.time_ns() // 1000
         self._file.write(_TLOG_TIME.pack(t_unix_us) + frame)
 
     def close(self) -> None:
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        self._file.close()
 
 
 Peer = tuple[str, int]

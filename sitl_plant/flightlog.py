@@ -11,17 +11,20 @@
 
 The tick loop only stores a row's ingredients (references to the tick's truth and measurement objects,
 raw clock stamps); :meth:`CsvLog.idle` turns them into numbers and text while the autopilot computes, and
-writes every ``flush_rows`` rows and on close, so logging stays off the sensor→actuator path.
+writes every ``flush_rows`` rows and on close, so logging stays off the sensor→actuator path. The writers
+are :mod:`sitl_common.logfile`'s (the autopilot's too): a write error disables that log with one warning
+line and the flight goes on.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
+
+from sitl_common.logfile import CsvLog, Emit, write_json
 
 _XYZ = ("x", "y", "z")
 _NED = ("n", "e", "d")
@@ -61,60 +64,6 @@ TIMING_COLUMNS: tuple[str, ...] = (
     "step_us",  # plant compute per tick: physics step + sensors + encoding of the next tick
 )
 
-class CsvLog:
-    """A buffered CSV writer: header row, then rows of Python numbers.
-
-    :meth:`append` only stores the row; :meth:`idle` formats stored rows and writes them every
-    ``flush_rows`` rows, so the tick loop can do that work while it waits for the autopilot. Subclasses
-    store cheaper ingredients and turn them into a row in :meth:`_row`.
-    """
-
-    def __init__(self, path: str | Path, columns: Sequence[str], flush_rows: int = 1000):
-        self.path = Path(path)
-        self._columns = len(columns)
-        self._flush_rows = flush_rows
-        self._raw: list[Sequence[float | int]] = []
-        self._lines: list[str] = []
-        self._file = self.path.open("w", encoding="ascii", newline="")
-        self._file.write(",".join(columns) + "\n")
-
-    def append(self, row: Any) -> None:
-        """Store one row (or the ingredients :meth:`_row` makes it from); formatted later by :meth:`idle`."""
-        self._raw.append(row)
-        if len(self._raw) > 4 * self._flush_rows:  # idle() not called: keep memory bounded
-            self.idle()
-
-    def _row(self, item: Any) -> Sequence[float | int]:
-        return item
-
-    def idle(self) -> None:
-        """Format the stored rows; write when ``flush_rows`` lines are waiting."""
-        if self._raw:
-            for item in self._raw:
-                row = self._row(item)
-                if len(row) != self._columns:
-                    raise ValueError(f"{self.path.name}: row has {len(row)} values, header has {self._columns}")
-                self._lines.append(",".join(map(str, row)))
-            self._raw.clear()
-        if len(self._lines) >= self._flush_rows:
-            self._write()
-
-    def _write(self) -> None:
-        if self._lines:
-            self._file.write("\n".join(self._lines) + "\n")
-            self._lines.clear()
-
-    def flush(self) -> None:
-        self.idle()
-        self._write()
-        self._file.flush()
-
-    def close(self) -> None:
-        if not self._file.closed:
-            self.flush()
-            self._file.close()
-
-
 def _vec(v: Any) -> list[float]:
     return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
@@ -138,8 +87,8 @@ class PlantFlightLog(CsvLog):
     """plant.csv; :meth:`record` takes the truth and measurement at the tick's start and the step's result
     (objects the plant does not change afterwards: they are read when the row is formatted)."""
 
-    def __init__(self, path: str | Path, flush_rows: int = 1000):
-        super().__init__(path, PLANT_COLUMNS, flush_rows)
+    def __init__(self, path: str | Path, flush_rows: int = 1000, emit: Emit | None = None):
+        super().__init__(path, PLANT_COLUMNS, flush_rows, emit=emit)
 
     def record(self, t_us: int, truth_at_t: Any, stepped: Any, cmd_rad_s: Sequence[float], armed: bool,
                held: bool, meas_at_t: Any) -> None:
@@ -154,8 +103,8 @@ class PlantFlightLog(CsvLog):
 class PlantTimingLog(CsvLog):
     """plant_timing.csv (:data:`TIMING_COLUMNS`); :meth:`record` takes the raw stamps of one tick."""
 
-    def __init__(self, path: str | Path, flush_rows: int = 1000):
-        super().__init__(path, TIMING_COLUMNS, flush_rows)
+    def __init__(self, path: str | Path, flush_rows: int = 1000, emit: Emit | None = None):
+        super().__init__(path, TIMING_COLUMNS, flush_rows, emit=emit)
 
     def record(self, tick: int, t_us: int, send_ns: int, reply_ns: float, deadline_ns: float, missed: bool,
                resends: int, step_ns: int) -> None:
@@ -192,10 +141,6 @@ def timing_summary(send_ns: Sequence[float], reply_ns: Sequence[float], misses: 
     else:
         out["period_error_ms"] = None
     return out
-
-
-def write_json(path: str | Path, data: dict[str, Any]) -> None:
-    Path(path).write_text(json.dumps(data, indent=2, sort_keys=True) + "\n", encoding="ascii")
 
 
 __all__ = ["PLANT_COLUMNS", "TIMING_COLUMNS", "CsvLog", "PlantFlightLog", "PlantTimingLog",

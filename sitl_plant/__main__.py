@@ -1,12 +1,14 @@
 """``sitl-plant``: the airframe process on the MAVLink HIL link (docs/hil-contract.md).
 
-    sitl-plant [--config FILE] [--host H] [--port N] [--realtime] [--speed-factor X] [--seed N]
-               [--duration S] [--log-dir DIR] [--wind-intensity {none,light,moderate,severe}]
-               [--restart-on-peer-change] [--peer-timeout S] [--rt-priority N]
+    sitl-plant [--config FILE] [--host H] [--port N] [--lockstep | --paced | --realtime] [--speed-factor X]
+               [--seed N] [--duration S] [--log-dir DIR] [--wind-intensity {none,light,moderate,severe}]
+               [--restart-on-peer-change] [--peer-timeout S] [--takeover-silence S] [--rt-priority N]
 
-Listens on UDP 0.0.0.0:4560 (``--port 0``: any free port; the "listening on HOST:PORT" line names it),
-starts flying when an autopilot's HEARTBEAT arrives, stops after ``--duration`` seconds of simulated time
-or on SIGINT/SIGTERM, flushing its logs. Exit status: 0 done, 1 cannot bind, 2 bad configuration.
+Listens on UDP 127.0.0.1:4560 (``--host 0.0.0.0`` for other machines; ``--port 0``: any free port; the
+"listening on HOST:PORT" line names it), starts flying when an autopilot's HEARTBEAT arrives, stops after
+``--duration`` seconds of simulated time or on SIGINT/SIGTERM, flushing its logs (a log that cannot be
+written is dropped with one warning line; the flight goes on). Exit status: 0 done, 1 cannot bind or
+create the log directory, 2 bad configuration.
 """
 
 from __future__ import annotations
@@ -27,19 +29,25 @@ from typing import Any, Sequence
 from sitl_plant.config import ConfigError, load_config
 from sitl_common.mavlink_wire import TlogWriter
 from sitl_common.tickloop import rt_priority_arg, set_fifo_priority
-from sitl_plant.flightlog import PlantFlightLog, PlantTimingLog, write_json
+from sitl_common.logfile import write_json
+from sitl_plant.flightlog import PlantFlightLog, PlantTimingLog
 from sitl_plant.hil_link import InputCounters, PlantLink, PlantRunner, format_summary
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sitl-plant", description="Quadrotor plant on a MAVLink HIL UDP link.")
     ap.add_argument("--config", metavar="FILE", help="plant TOML configuration")
-    ap.add_argument("--host", help="UDP address to listen on (default 0.0.0.0)")
+    ap.add_argument("--host", help="UDP address to listen on (default 127.0.0.1; 0.0.0.0: every interface)")
     ap.add_argument("--port", type=int, help="UDP port to listen on (default 4560; 0 = any free port)")
     mode = ap.add_mutually_exclusive_group()
-    mode.add_argument("--realtime", action="store_true", help="pace ticks on the monotonic clock")
-    mode.add_argument("--lockstep", action="store_true", help="step only on each reply (default)")
-    ap.add_argument("--speed-factor", type=float, metavar="X", help="real-time speed factor (default 1)")
+    mode.add_argument("--lockstep", action="store_true", help="step on each reply, as fast as it goes (default)")
+    mode.add_argument("--paced", action="store_true",
+                      help="lockstep paced to the wall clock at the speed factor: a slow autopilot slows "
+                           "simulated time down")
+    mode.add_argument("--realtime", action="store_true",
+                      help="free-running real time: a late reply is a held tick (timing tests)")
+    ap.add_argument("--speed-factor", type=float, metavar="X", help="wall-clock speed factor of --paced and "
+                                                                    "--realtime (default 1)")
     ap.add_argument("--seed", type=int, help="seed of every random stream (sim.seed)")
     ap.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of simulated time")
     ap.add_argument("--log-dir", metavar="DIR", help="write plant.csv, plant_timing.csv, plant.tlog, "
@@ -49,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--restart-on-peer-change", action="store_true",
                     help="a HEARTBEAT from a new autopilot address restarts the flight from t = 0")
     ap.add_argument("--peer-timeout", type=float, metavar="S", help="report the peer lost after S s")
+    ap.add_argument("--takeover-silence", type=float, metavar="S",
+                    help="another autopilot takes over only after the peer has been silent S s (default 2)")
     ap.add_argument("--rt-priority", type=rt_priority_arg, default=0, metavar="N",
                     help="run the tick loop at SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE, "
                          "else a warning and normal priority; default 0: normal)")
@@ -59,13 +69,13 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
     """Command-line options as a config-override tree (validated by the config loader)."""
     link: dict[str, Any] = {}
     for opt, key in (("host", "listen_host"), ("port", "listen_port"), ("speed_factor", "speed_factor"),
-                     ("duration", "duration_s"), ("peer_timeout", "peer_timeout_s")):
+                     ("duration", "duration_s"), ("peer_timeout", "peer_timeout_s"),
+                     ("takeover_silence", "takeover_silence_s")):
         if getattr(args, opt) is not None:
             link[key] = getattr(args, opt)
-    if args.realtime:
-        link["lockstep"] = False
-    elif args.lockstep:
-        link["lockstep"] = True
+    for clock in ("lockstep", "paced", "realtime"):
+        if getattr(args, clock):
+            link["clock"] = clock
     if args.restart_on_peer_change:
         link["restart_on_peer_change"] = True
     out: dict[str, Any] = {"link": link}
@@ -121,25 +131,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sitl-plant: cannot listen on UDP {config.link.listen_host}:{config.link.listen_port}: "
               f"{exc.strerror or exc}", file=sys.stderr)
         return 1
-    try:
-        if log_dir is not None:
+    if log_dir is not None:
+        try:
             log_dir.mkdir(parents=True, exist_ok=True)
-            flightlog = PlantFlightLog(log_dir / "plant.csv", config.log.flush_rows)
-            timing_log = PlantTimingLog(log_dir / "plant_timing.csv", config.log.flush_rows)
-            if config.log.tlog:
-                tlog = TlogWriter(log_dir / "plant.tlog")
-                link.tlog = tlog
-    except OSError as exc:
-        print(f"sitl-plant: cannot write logs in {log_dir}: {exc.strerror or exc}", file=sys.stderr)
-        link.close()
-        return 1
+        except OSError as exc:
+            print(f"sitl-plant: cannot create the log directory {log_dir}: {exc.strerror or exc}", file=sys.stderr)
+            link.close()
+            return 1
+        # each log disables itself with one warning line if it cannot be written (sitl_common.logfile)
+        flightlog = PlantFlightLog(log_dir / "plant.csv", config.log.flush_rows, emit=_emit)
+        timing_log = PlantTimingLog(log_dir / "plant_timing.csv", config.log.flush_rows, emit=_emit)
+        if config.log.tlog:
+            tlog = TlogWriter(log_dir / "plant.tlog", emit=_emit)
+            link.tlog = tlog
 
     runner = PlantRunner(Plant(config), link, config, _emit, flightlog=flightlog, timing_log=timing_log)
 
     def on_signal(signum: int, _frame: Any) -> None:
         runner.stop = True
 
-    if not config.link.lockstep:
+    if config.link.paced:
         _tighten_timer_slack()
     set_fifo_priority(args.rt_priority, _emit)
     signal.set_wakeup_fd(wake_w)
@@ -151,16 +162,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         link.close()  # first: it writes the received frames still waiting for the tlog
         for log in (flightlog, timing_log, tlog):
             if log is not None:
-                log.close()
+                log.close()  # never raises (sitl_common.logfile)
     for line in format_summary(summary):
         _emit(line)
     if log_dir is not None:
-        write_json(log_dir / "plant_summary.json", summary)
+        write_json(log_dir / "plant_summary.json", summary, emit=_emit)
     return 0
 
 
 if __name__ == "__main__":
     status = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a launcher that went away closed the pipe: exit all the same
+            pass
     os._exit(status)  # logs, summary and socket are closed: skip the interpreter's ~30 ms teardown

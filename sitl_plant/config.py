@@ -117,25 +117,56 @@ class SimParams:
         return int(round(self.plant_rate_hz / self.control_rate_hz))
 
 
+#: The plant's clocks (docs/hil-contract.md §Clocks).
+CLOCKS = ("lockstep", "paced", "realtime")
+
+
 @dataclass(frozen=True)
 class LinkParams:
     """The plant's MAVLink HIL edge (see docs/hil-contract.md)."""
 
-    listen_host: str = "0.0.0.0"
+    listen_host: str = "127.0.0.1"  # loopback unless configured (compose: 0.0.0.0)
     listen_port: int = 4560
-    lockstep: bool = True
-    speed_factor: float = 1.0  # real-time pacing factor, like PX4_SIM_SPEED_FACTOR
+    # lockstep: step on each reply, as fast as both processes go; paced: lockstep paced to the wall clock at
+    # speed_factor (PX4's lockstep with PX4_SIM_SPEED_FACTOR); realtime: free-running, a late reply is a held tick
+    clock: Literal["lockstep", "paced", "realtime"] = "lockstep"
+    speed_factor: float = 1.0  # wall-clock pacing factor of paced and realtime, like PX4_SIM_SPEED_FACTOR
     peer_timeout_s: float = 2.0
     resend_interval_s: float = 0.5  # while no reply: resend the current tick's packets (2 Hz)
+    takeover_silence_s: float = 2.0  # another autopilot takes over only after the peer was silent this long
     restart_on_peer_change: bool = False  # a new autopilot address restarts the flight from t = 0
+    held_run_warn_ticks: int = 10  # realtime: this many held ticks in a row give one warning line per run
     rx_budget: int = 256  # datagrams drained per socket read burst (bounds work per wait)
     duration_s: float = 0.0  # stop after this much simulated time; 0 = run until signalled
 
     def validate(self) -> None:
         check(0 <= self.listen_port < 65536, "listen_port", "must be a UDP port (0 = any free port)",
               self.listen_port)
-        check_positive(self, "speed_factor", "peer_timeout_s", "resend_interval_s", "rx_budget")
+        check_positive(self, "speed_factor", "peer_timeout_s", "resend_interval_s", "takeover_silence_s",
+                       "held_run_warn_ticks", "rx_budget")
         check_positive(self, "duration_s", allow_zero=True)
+
+    @property
+    def lockstep(self) -> bool:
+        """The plant waits for each tick's reply (lockstep and paced)."""
+        return self.clock != "realtime"
+
+    @property
+    def paced(self) -> bool:
+        """Ticks follow the wall clock (paced and realtime)."""
+        return self.clock != "lockstep"
+
+
+@dataclass(frozen=True)
+class CrashParams:
+    """What the plant's truth calls a crash (counted, one line each, in plant_summary.json)."""
+
+    tilt_limit_deg: float = 60.0  # body z-axis this far from the vertical, in the air
+    impact_speed_mps: float = 2.5  # touching the ground faster than this (speed just before contact)
+
+    def validate(self) -> None:
+        check(0.0 < self.tilt_limit_deg <= 180.0, "tilt_limit_deg", "must be within (0, 180]", self.tilt_limit_deg)
+        check_positive(self, "impact_speed_mps")
 
 
 @dataclass(frozen=True)
@@ -157,6 +188,7 @@ class PlantConfig:
     sensors: SensorParams = field(default_factory=SensorParams)
     sim: SimParams = field(default_factory=SimParams)
     link: LinkParams = field(default_factory=LinkParams)
+    crash: CrashParams = field(default_factory=CrashParams)
     log: LogParams = field(default_factory=LogParams)
 
 
@@ -165,5 +197,6 @@ def load_config(path=None, *, overrides=None, environ=None) -> PlantConfig:
     return load(PlantConfig, path, env_prefix="SITL_PLANT", environ=environ, overrides=overrides)
 
 
-__all__ = ["AirframeParams", "WindParams", "SensorParams", "SimParams", "LinkParams", "LogParams", "PlantConfig",
+__all__ = ["AirframeParams", "WindParams", "SensorParams", "SimParams", "LinkParams", "CrashParams", "CLOCKS",
+           "LogParams", "PlantConfig",
            "load_config", "ConfigError", "KNOT_MPS", "W20_PRESETS_KT"]

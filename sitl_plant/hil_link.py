@@ -8,8 +8,16 @@ HIL_ACTUATOR_CONTROLS whose ``time_usec`` echoes t_k:
 
 - lockstep (default): it waits for that reply (resending the tick at 2 Hz and reporting a lost peer), so a
   run is deterministic and as fast as both processes allow;
-- real time: tick k is sent at the absolute monotonic deadline ``base + k·period/speed_factor``; a reply that
-  has not arrived by the next deadline is a deadline miss and the previous command is flown again.
+- paced: lockstep paced to the wall clock (PX4's lockstep with PX4_SIM_SPEED_FACTOR): tick k is sent at the
+  absolute monotonic deadline ``base + k·period/speed_factor``, and never before the reply to tick k−1 — a
+  slow autopilot slows simulated time down (ticks late, speed factor achieved) instead of flying held
+  commands; still deterministic;
+- real time (free-running): ticks at the same deadlines; a reply that has not arrived by the next deadline
+  is a deadline miss and the previous command is flown again (a *held* tick, reported to the autopilot);
+  a reply that arrives late is applied when it arrives, as PX4's simulators do.
+
+One autopilot per flight: another address takes over only after the current one has been silent for
+``link.takeover_silence_s``. The plant's truth is watched for crashes (:mod:`sitl_plant.crash`).
 
 Everything that arrives goes through the shared MAVLink codec (:mod:`sitl_common.mavlink_wire`, the
 same one the autopilot uses); bad input is dropped and counted per kind (:data:`BAD_INPUT`), with one
@@ -27,12 +35,14 @@ import time
 from collections import Counter
 from typing import Any, Callable, NamedTuple, Sequence
 
-from sitl_common.hil_contract import ATTITUDE, HEARTBEAT, HIL_ACTUATOR_CONTROLS, HIL_GPS, HIL_SENSOR, ODOMETRY
+from sitl_common.hil_contract import (ATTITUDE, HEARTBEAT, HELD_TICKS_NAME, HIL_ACTUATOR_CONTROLS, HIL_GPS,
+                                     HIL_SENSOR, NAMED_VALUE_INT, ODOMETRY, SENSOR_RESET_FLAG)
 from sitl_common.mavlink_wire import (DROP_REASONS, DatagramDecoder, FrameEncoder, Layout, MavlinkSocket,
                                       TlogWriter, mavlink)
 from sitl_common.tickloop import IdleCollector
 from sitl_plant.airframe import euler_to_quaternion
 from sitl_plant.config import PlantConfig
+from sitl_plant.crash import Crash, CrashDetector
 from sitl_plant.flightlog import PlantFlightLog, PlantTimingLog, timing_summary
 
 SIM_SYSTEM_ID = 1
@@ -66,6 +76,8 @@ BAD_INPUT: dict[str, str] = {
     "unexpected_msg": "MAVLink message the plant does not take",
     "gcs_heartbeat": "HEARTBEAT from a ground station (only an autopilot can be the peer)",
     "not_from_peer": "HIL_ACTUATOR_CONTROLS from an address that is not the peer",
+    "not_peer_heartbeat": "HEARTBEAT from another autopilot while the peer is talking (it takes over only after "
+                          "the peer has been silent for link.takeover_silence_s)",
     "stale_reply": "HIL_ACTUATOR_CONTROLS whose time_usec is not the current tick's",
     "nonfinite_control": "non-finite actuator control (flown as 0)",
     "clamped_control": "actuator control outside [0, 1] (clamped)",
@@ -158,7 +170,9 @@ class TickEncoder:
                                    mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 0)
         return self._odometry_tail
 
-    def encode(self, t_us: int, meas: Any) -> list[bytes]:
+    def encode(self, t_us: int, meas: Any, *, restart: bool = False, held_ticks: int | None = None) -> list[bytes]:
+        """The tick's frames; ``restart``: the first tick of a flight (HIL_SENSOR carries the restart marker),
+        ``held_ticks``: the held-tick report (NAMED_VALUE_INT, before HIL_SENSOR) to send with it."""
         frame = self._encoder.frame
         roll, pitch, yaw = meas.euler_rad
         p, q, r = meas.gyro_rad_s
@@ -169,10 +183,13 @@ class TickEncoder:
         ]
         if meas.gps_new_fix:
             frames.append(self._hil_gps(t_us, meas))
+        if held_ticks is not None:
+            frames.append(frame(NAMED_VALUE_INT, t_us // 1000, held_ticks, HELD_TICKS_NAME))
         ax, ay, az = meas.accel_mps2
         mx, my, mz = meas.mag_gauss
+        fields = HIL_SENSOR_FIELDS | SENSOR_RESET_FLAG if restart else HIL_SENSOR_FIELDS
         frames.append(frame(HIL_SENSOR, t_us, ax, ay, az, p, q, r, mx, my, mz, float(meas.pressure_hpa), 0.0,
-                            float(meas.pressure_altitude_m), float(meas.temperature_c), HIL_SENSOR_FIELDS, 0))
+                            float(meas.pressure_altitude_m), float(meas.temperature_c), fields, 0))
         return frames
 
     def _hil_gps(self, t_us: int, meas: Any) -> bytes:
@@ -270,7 +287,8 @@ class Reply(NamedTuple):
 
 
 class PlantRunner:
-    """The tick loop: plant ↔ link, lockstep or real time (module docstring, docs/hil-contract.md).
+    """The tick loop: plant ↔ link, lockstep, paced or free-running real time (module docstring,
+    docs/hil-contract.md).
 
     ``plant`` has ``reset()``, ``measure()``, ``step(motor_cmd_rad_s) -> Truth`` and ``truth``.
     """
@@ -284,15 +302,22 @@ class PlantRunner:
         self.timing_log = timing_log
         self.counters = link.counters
         lp = config.link
-        self.realtime = not lp.lockstep
+        self.clock = lp.clock
+        self.lockstep = lp.lockstep  # wait for each tick's reply (lockstep, paced)
+        self.paced = lp.paced  # ticks on wall-clock deadlines (paced, realtime)
+        self.realtime = not lp.lockstep  # free-running: a late reply is a held tick
         self.rate_hz = config.sim.control_rate_hz
-        self.period_ns = 1e9 / self.rate_hz / (lp.speed_factor if self.realtime else 1.0)
+        self.speed_factor = lp.speed_factor if self.paced else None
+        self.period_ns = 1e9 / self.rate_hz / (lp.speed_factor if self.paced else 1.0)
         self.n_ticks = int(round(lp.duration_s * self.rate_hz)) if lp.duration_s > 0 else 0
         self.omega_max = config.airframe.omega_max_rad_s
         self._timeout_ns = int(lp.peer_timeout_s * 1e9)
         self._resend_ns = int(lp.resend_interval_s * 1e9)
+        self._takeover_ns = int(lp.takeover_silence_s * 1e9)
+        self._held_warn = lp.held_run_warn_ticks
         self._restart_on_change = lp.restart_on_peer_change
         self.encoder = TickEncoder(link.encoder)
+        self.crash_detector = CrashDetector(config.crash)
         self.gc = IdleCollector()
         self.stop = False
         self.peer: tuple[str, int] | None = None
@@ -302,6 +327,15 @@ class PlantRunner:
         self.resends = 0
         self.peer_losses = 0
         self.restarts = 0
+        self.late_ticks = 0  # paced: ticks sent after their deadline because the previous reply came late
+        self.rebases = 0  # paced: the schedule restarted from now (more than one tick behind: no catch-up)
+        self.late_replies = 0  # realtime: replies applied after their deadline (flown from their arrival on)
+        self.held_ticks = 0
+        self.held_runs = 0  # runs of held ticks that reached held_run_warn_ticks
+        self.max_held_run = 0
+        self.crashes: list[Crash] = []
+        self._held_run = 0
+        self._held_reported = 0
         self._send_log: list[int] = []
         self._reply_log: list[float] = []
         self._lost = False
@@ -309,8 +343,10 @@ class PlantRunner:
         self._restart = False
         self._last_reply_ns = 0
         self._last_heartbeat_ns = 0
+        self._last_peer_rx_ns = 0  # any frame from the peer: the takeover rule's "silent"
         self._cmd: tuple[float, ...] = (0.0,) * NUM_MOTORS
         self._armed = False
+        self._cmd_t_us = -1  # time_usec of the reply whose command is flown (realtime: late ones apply if newer)
         self._start_ns = 0
         self._wall_s = 0.0
 
@@ -323,8 +359,17 @@ class PlantRunner:
         self.t_us = self._t_us(self.k)
         self._truth = self.plant.truth
         self._meas = self.plant.measure()
-        self.frames = self.encoder.encode(self.t_us, self._meas)
+        self.frames = self.encoder.encode(self.t_us, self._meas, restart=self.k == 0, held_ticks=self._held_report())
         self._tick_resends = 0
+
+    def _held_report(self) -> int | None:
+        """The held-tick count to send with this tick (real time): when it changed, and once a second."""
+        if not self.realtime or self.held_ticks == 0:
+            return None
+        if self.held_ticks == self._held_reported and self.k % max(1, int(round(self.rate_hz))):
+            return None
+        self._held_reported = self.held_ticks
+        return self.held_ticks
 
     def _send_tick(self) -> int:
         self._sent_ns = self.link.send(self.frames, self.peer)
@@ -343,12 +388,18 @@ class PlantRunner:
         """
         held = reply is None
         if reply is not None:
-            self._cmd, self._armed = reply.motor_cmd_rad_s, reply.armed
+            self._cmd, self._armed, self._cmd_t_us = reply.motor_cmd_rad_s, reply.armed, reply.t_us
         t0 = time.monotonic_ns()
         t_us = self.t_us
         stepped = self.plant.step(self._cmd)
         if self.flightlog is not None:
             self.flightlog.record(t_us, self._truth, stepped, self._cmd, self._armed, held, self._meas)
+        crash = self.crash_detector.update(self._truth, stepped)
+        if crash is not None:
+            self.crashes.append(crash)
+            self.emit(f"crash at t = {crash.t_s:.2f} s: {crash.describe(self.crash_detector.params)} "
+                      f"(crash {len(self.crashes)})")
+        self._count_held(held)
         tick_resends = self._tick_resends
         self.k += 1
         self._prepare_tick()
@@ -357,47 +408,72 @@ class PlantRunner:
         self._reply_log.append(reply_ns)
         if self.timing_log is not None:
             self.timing_log.record(self.ticks, t_us, first_send_ns - self._start_ns, reply_ns - self._start_ns,
-                                   deadline_ns - self._start_ns if self.realtime else math.nan, missed,
+                                   deadline_ns - self._start_ns if self.paced else math.nan, missed,
                                    tick_resends, time.monotonic_ns() - t0)
         self.ticks += 1
+
+    def _count_held(self, held: bool) -> None:
+        if not held:
+            self._held_run = 0
+            return
+        self.held_ticks += 1
+        self._held_run += 1
+        self.max_held_run = max(self.max_held_run, self._held_run)
+        if self._held_run == self._held_warn:
+            self.held_runs += 1
+            self.emit(f"warning: {self._held_run} ticks in a row flown with a held command (no reply in time) at "
+                      f"t = {self.t_us / 1e6:.2f} s: the autopilot cannot keep up with real time (run "
+                      f"{self.held_runs}; reported to it as {HELD_TICKS_NAME.decode()})")
 
     # --- input handling -------------------------------------------------------------------------
     def _handle(self, lay: Layout, frame: bytes, addr: tuple[str, int], recv_ns: int,
                 want_t_us: int | None) -> Reply | None:
+        if addr == self.peer:
+            self._last_peer_rx_ns = recv_ns
         if lay is HIL_ACTUATOR_CONTROLS:
             if addr != self.peer:
                 self.counters.add("not_from_peer")
                 return None
             wire = lay.unpack(frame)
-            if want_t_us is None or wire[_HAC_TIME] != want_t_us:
+            t_us = wire[_HAC_TIME]
+            on_time = want_t_us is not None and t_us == want_t_us
+            late = self.realtime and self._cmd_t_us < t_us < self.t_us
+            if not on_time and not late:
                 self.counters.add("stale_reply")
                 return None
-            if not wire[_HAC_FLAGS] & LOCKSTEP_FLAG and not self.realtime:
+            if not wire[_HAC_FLAGS] & LOCKSTEP_FLAG and self.lockstep:
                 self.counters.add("no_lockstep_flag")
             cmd, armed, nonfinite, clamped = decode_controls(wire[_HAC_CONTROLS:_HAC_CONTROLS + NUM_MOTORS],
                                                              wire[_HAC_MODE], self.omega_max)
             if nonfinite or clamped:
                 self.counters.add("nonfinite_control", nonfinite)
                 self.counters.add("clamped_control", clamped)
-            return Reply(want_t_us, cmd, armed, recv_ns)
+            if late:  # PX4's simulators fly an actuator message from when it arrives: the held command
+                self.late_replies += 1
+                self._cmd, self._armed, self._cmd_t_us = cmd, armed, t_us
+                return None
+            return Reply(t_us, cmd, armed, recv_ns)
         if lay is HEARTBEAT:
             if lay.unpack(frame)[_HEARTBEAT_TYPE] == mavlink.MAV_TYPE_GCS:
                 self.counters.add("gcs_heartbeat")
-            elif addr != self.peer:
+            elif addr == self.peer:
+                self._last_heartbeat_ns = recv_ns
+            elif self.peer is None or recv_ns - self._last_peer_rx_ns >= self._takeover_ns:
                 self._take_over(addr, recv_ns)
             else:
-                self._last_heartbeat_ns = recv_ns
+                self.counters.add("not_peer_heartbeat")
             return None
         self.counters.add("unexpected_msg")
         return None
 
     def _take_over(self, addr: tuple[str, int], now_ns: int) -> None:
         old, self.peer = self.peer, addr
-        self._last_reply_ns = self._last_heartbeat_ns = now_ns
+        silent_s = (now_ns - self._last_peer_rx_ns) / 1e9
+        self._last_reply_ns = self._last_heartbeat_ns = self._last_peer_rx_ns = now_ns
         if old is None:
             self.emit(f"autopilot at {addr[0]}:{addr[1]}: starting at t = {self.t_us / 1e6:.3f} s")
             return
-        self.emit(f"autopilot at {addr[0]}:{addr[1]} takes over from {old[0]}:{old[1]}")
+        self.emit(f"autopilot at {addr[0]}:{addr[1]} takes over from {old[0]}:{old[1]} (silent for {silent_s:.1f} s)")
         if self._lost:
             self._lost = False
         if self._restart_on_change:
@@ -417,7 +493,7 @@ class PlantRunner:
         return reply
 
     def _idle_until(self, deadline_ns: float) -> None:
-        """Real time: serve the socket until the tick's deadline (select timeouts, no spin)."""
+        """Serve the socket until the tick's deadline (select timeouts, no spin)."""
         while not self.stop and not self._restart:
             now = time.monotonic_ns()
             if now >= deadline_ns:
@@ -466,12 +542,16 @@ class PlantRunner:
                   f"{hb:.1f} s ago); simulation paused, resending the tick every "
                   f"{self._resend_ns / 1e9:.1f} s")
 
+    def describe_clock(self) -> str:
+        """The clock in words, as the start line gives it."""
+        if self.clock == "lockstep":
+            return "lockstep"
+        mode = "paced lockstep" if self.lockstep else "real time"
+        return f"{mode}, speed factor {self.speed_factor:g}"
+
     def _wait_for_peer(self) -> bool:
         host, port = self.link.address
-        mode = "real time" if self.realtime else "lockstep"
-        if self.realtime:
-            mode += f", speed factor {1e9 / self.rate_hz / self.period_ns:g}"
-        self.emit(f"listening on {host}:{port} ({mode}); waiting for an autopilot HEARTBEAT")
+        self.emit(f"listening on {host}:{port} ({self.describe_clock()}); waiting for an autopilot HEARTBEAT")
         self.gc.start()  # start-up objects frozen, automatic collection off: collected in idle time
         note_ns = time.monotonic_ns()
         while not self.stop and self.peer is None:
@@ -488,8 +568,10 @@ class PlantRunner:
         self.restarts += 1
         self.encoder.reset_counter += 1
         self.plant.reset()
+        self.crash_detector.reset()
         self.k = 0
-        self._cmd, self._armed = (0.0,) * NUM_MOTORS, False
+        self._cmd, self._armed, self._cmd_t_us = (0.0,) * NUM_MOTORS, False, -1
+        self._held_run = 0
         self._prepare_tick()
         self.emit(f"flight restarted from t = 0 for the new autopilot (restart {self.restarts})")
 
@@ -514,19 +596,30 @@ class PlantRunner:
                 log.idle()
         self.gc.idle()
 
+    def _deadline(self, base_ns: float | None) -> tuple[float, float]:
+        """(base, deadline of tick k) on the monotonic clock; paced lockstep more than one tick behind starts
+        the schedule again from now (simulated time slows down, no catch-up burst)."""
+        now = time.monotonic_ns()
+        if base_ns is None:
+            base_ns = now - self.k * self.period_ns
+        deadline_ns = base_ns + self.k * self.period_ns
+        if self.lockstep and now - deadline_ns > self.period_ns:
+            self.rebases += 1
+            base_ns, deadline_ns = now - self.k * self.period_ns, now
+        return base_ns, deadline_ns
+
     def _loop(self) -> None:
         """Lockstep: send, format the logs while the autopilot computes (it runs on the other core), await
-        the reply, step. Real time: format the logs right after the step, in the long wait for the next
+        the reply, step. Paced and real time: format the logs right after the step, in the wait for the next
         deadline — not after the send, where the autopilot, often woken on the plant's own core, would
-        wait for the formatting to finish."""
+        wait for the formatting to finish — send at the deadline, await the reply (real time: until the
+        next deadline), step."""
         base_ns: float | None = None
         while not self.stop and (self.n_ticks == 0 or self.k < self.n_ticks):
             deadline_ns = math.nan
-            if self.realtime:
+            if self.paced:
                 self._format_logs()
-                if base_ns is None:
-                    base_ns = time.monotonic_ns() - self.k * self.period_ns
-                deadline_ns = base_ns + self.k * self.period_ns
+                base_ns, deadline_ns = self._deadline(base_ns)
                 self._idle_until(deadline_ns)
             if self._restart:
                 self._restart_flight()
@@ -535,7 +628,7 @@ class PlantRunner:
             if self.stop:
                 break
             first_send_ns = self._send_tick()
-            if not self.realtime:
+            if not self.paced:
                 self._format_logs()
             losses = self.peer_losses
             reply = self._await_reply(deadline_ns + self.period_ns if self.realtime else None)
@@ -549,20 +642,35 @@ class PlantRunner:
             self.misses += int(missed)
             if self.peer_losses != losses:
                 base_ns = None  # the peer came back after a pause: pace from now on
+            elif self.paced and self.lockstep and reply.recv_ns > deadline_ns + self.period_ns:
+                self.late_ticks += 1  # the next tick goes out after its deadline: simulated time slows down
             self._advance(reply, first_send_ns, deadline_ns, missed)
 
     def summary(self) -> dict[str, Any]:
-        out = timing_summary(self._send_log, self._reply_log, self.misses, self.period_ns, self.realtime)
+        out = timing_summary(self._send_log, self._reply_log, self.misses, self.period_ns, self.paced)
         sim_s = self.ticks / self.rate_hz
+        rtf = sim_s / self._wall_s if self._wall_s > 0 else None
+        params = self.crash_detector.params
         out.update({
-            "mode": "realtime" if self.realtime else "lockstep",
+            "mode": self.clock,
             "sim_time_s": sim_s,
             "wall_time_s": self._wall_s,
-            "realtime_factor": sim_s / self._wall_s if self._wall_s > 0 else None,
-            "held_ticks": int(sum(1 for r in self._reply_log if math.isnan(r))),
+            "realtime_factor": rtf,
+            "speed_factor": self.speed_factor,  # asked (paced, realtime); None in lockstep
+            "speed_factor_achieved": rtf if self.paced else None,
+            "late_ticks": self.late_ticks,
+            "rebases": self.rebases,
+            "late_replies": self.late_replies,
+            "held_ticks": self.held_ticks,
+            "held_runs": self.held_runs,
+            "max_held_run": self.max_held_run,
             "resends": self.resends,
             "peer_losses": self.peer_losses,
             "restarts": self.restarts,
+            "crashes": len(self.crashes),
+            "crash_events": [{"t_s": round(c.t_s, 4), "kind": c.kind, "value": round(c.value, 3)}
+                             for c in self.crashes[:20]],
+            "crash_limits": {"tilt_deg": params.tilt_limit_deg, "impact_mps": params.impact_speed_mps},
             "bad_input": self.link.bad_input(),
             "gc_collections": list(self.gc.collections),  # by generation, run in idle time
         })
@@ -581,10 +689,16 @@ def format_summary(s: dict[str, Any]) -> list[str]:
     lines = [f"summary ({s['mode']}): {s['ticks']} ticks, {s['sim_time_s']:.2f} s simulated in "
              f"{s['wall_time_s']:.2f} s wall" + (f" ({rtf:.1f}x real time)" if rtf else ""),
              f"  sensor->actuator round trip: {stats(s['rtt_ms'])}"]
-    if s["mode"] == "realtime":
+    if s["mode"] != "lockstep":
         lines.append(f"  tick-period error: {stats(s['period_error_ms'])}")
+    if s["mode"] == "paced":
+        lines.append(f"  speed factor {s['speed_factor']:g} asked, {s['speed_factor_achieved'] or 0:.3f} achieved; "
+                     f"ticks late {s['late_ticks']}, schedule restarts {s['rebases']}")
+    if s["mode"] == "realtime":
+        lines.append(f"  late replies applied {s['late_replies']}, held runs >= threshold {s['held_runs']} "
+                     f"(longest {s['max_held_run']} ticks)")
     lines.append(f"  deadline misses {s['deadline_misses']}, held ticks {s['held_ticks']}, resends {s['resends']}, "
-                 f"peer losses {s['peer_losses']}, restarts {s['restarts']}")
+                 f"peer losses {s['peer_losses']}, restarts {s['restarts']}, crashes {s['crashes']}")
     bad = s["bad_input"]
     lines.append("  bad input: " + (", ".join(f"{k} {v}" for k, v in bad.items()) if bad else "none"))
     return lines

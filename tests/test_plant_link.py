@@ -245,8 +245,8 @@ def test_tick_frames_are_byte_identical_to_pymavlink():
     plant = Plant(load_config())
     encoder = FrameEncoder(SIM_SYSTEM_ID, SIM_COMPONENT_ID)
     encoder.seq = 250  # wraps inside the tick
-    frames = TickEncoder(encoder).encode(0, plant.measure())
-    assert len(frames) == 4  # t = 0 carries a GPS fix
+    frames = TickEncoder(encoder).encode(0, plant.measure(), restart=True, held_ticks=3)
+    assert len(frames) == 5  # t = 0 carries a GPS fix; a held-tick report as asked
     mav = mavlink.MAVLink(None, SIM_SYSTEM_ID, SIM_COMPONENT_ID)
     parser = mavlink.MAVLink(None)
     for frame in frames:
@@ -297,7 +297,9 @@ def test_lockstep_contract_order_fields_and_logs(tmp_path):
         assert all(math.isnan(v) for v in (odo.vx, odo.vy, odo.vz, odo.rollspeed, odo.pitchspeed, odo.yawspeed))
         assert math.isnan(odo.pose_covariance[0]) and math.isnan(odo.velocity_covariance[0])
         assert abs(math.hypot(*odo.q) - 1.0) < 1e-6
-        assert sensor.id == 0 and sensor.fields_updated == HIL_SENSOR_FIELDS
+        # tick 0 of the flight carries the plant's restart marker (HIL_SENSOR_UPDATED_RESET), no other tick
+        marker = mavlink.HIL_SENSOR_UPDATED_RESET if k == 0 else 0
+        assert sensor.id == 0 and sensor.fields_updated == HIL_SENSOR_FIELDS | marker and odo.reset_counter == 0
         for group in (FIELDS_ACCEL, FIELDS_GYRO, FIELDS_MAG, FIELDS_BARO):
             assert sensor.fields_updated & group == group
         assert not sensor.fields_updated & FIELDS_DIFF_PRESSURE
@@ -350,7 +352,7 @@ def test_same_seed_gives_identical_flight_log(tmp_path):
 def test_bad_input_and_flood_while_flying(tmp_path):
     """Every kind of bad input, then 10 000 datagrams/s for 1 s, at a plant flying lockstep."""
     log_dir = tmp_path / "logs"
-    with PlantProcess("--log-dir", str(log_dir), "--wind-intensity", "none") as plant:
+    with PlantProcess("--log-dir", str(log_dir), "--wind-intensity", "none", "--takeover-silence", "0.3") as plant:
         ap = Autopilot(plant.address)
         ap.heartbeat()
         ap.fly(5)
@@ -363,6 +365,7 @@ def test_bad_input_and_flood_while_flying(tmp_path):
         ap.tick()  # the reply after the truncated datagram was accepted: the next tick came
         ap.pending.clear()
         ap.close()
+        time.sleep(0.4)  # the peer is silent for longer than the takeover silence:
         flyer = ReplyingAutopilot(plant.address)  # a fresh socket takes over as the peer
         flyer.start()
         intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -437,7 +440,7 @@ def test_realtime_paces_and_holds_the_command_on_a_missed_reply(tmp_path):
 
 def test_peer_loss_recovery_and_takeover(tmp_path):
     env = {"SITL_PLANT_LINK__RESEND_INTERVAL_S": "0.2"}
-    with PlantProcess("--peer-timeout", "0.5", env=env) as plant:
+    with PlantProcess("--peer-timeout", "0.5", "--takeover-silence", "0.6", env=env) as plant:
         ap = Autopilot(plant.address)
         ap.heartbeat()
         ap.fly(3)
@@ -452,9 +455,18 @@ def test_peer_loss_recovery_and_takeover(tmp_path):
         ap.pending.clear()
         ap.reply(t_us)
         assert ap.tick()[-1].time_usec == t_us + PERIOD_US  # back: the next tick
-        # a HEARTBEAT from another address takes over; the current tick is resent there
         t_us += PERIOD_US
+        # one HEARTBEAT from another address while the peer talks: ignored (counted), nothing is sent there
         other = Autopilot(plant.address)
+        other.heartbeat()
+        assert other.recv(0.3) is None
+        ap.reply(t_us)  # the peer is still served (resends of t_us, queued meanwhile, skipped)
+        while (t_next := ap.tick()[-1].time_usec) == t_us:
+            pass
+        assert t_next == t_us + PERIOD_US
+        t_us += PERIOD_US
+        # the peer falls silent; after the takeover silence the other address takes over at the current tick
+        time.sleep(0.7)
         other.heartbeat()
         assert other.tick()[-1].time_usec == t_us
         other.reply(t_us)
@@ -468,18 +480,21 @@ def test_peer_loss_recovery_and_takeover(tmp_path):
         other.close()
     out = plant.output()
     assert "lost: no HIL_ACTUATOR_CONTROLS" in out and "is back" in out
-    assert "takes over" in out and "not_from_peer 1" in out and re.search(r"peer losses [1-9]", out)
+    assert out.count("takes over from") == 1 and re.search(r"takes over from .* \(silent for 0\.[6-9]", out)
+    assert "not_from_peer 1" in out and "not_peer_heartbeat 1" in out and re.search(r"peer losses [1-9]", out)
 
 
 def test_restart_on_peer_change_starts_again_from_zero():
-    with PlantProcess("--restart-on-peer-change") as plant:
+    with PlantProcess("--restart-on-peer-change", "--takeover-silence", "0.2") as plant:
         ap = Autopilot(plant.address)
         ap.heartbeat()
         ap.fly(12)
+        time.sleep(0.3)
         other = Autopilot(plant.address)
         other.heartbeat()
         msgs = other.tick()
         assert msgs[-1].time_usec == 0 and msgs[1].reset_counter == 1
+        assert msgs[-1].fields_updated & mavlink.HIL_SENSOR_UPDATED_RESET  # tick 0 again: the restart marker
         assert plant.stop() == 0
         ap.close()
         other.close()

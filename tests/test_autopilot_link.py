@@ -49,19 +49,25 @@ class FakePlant:
         self.mav.seq = (self.mav.seq + 1) % 256
 
     def send_tick(self, t_us: int, pos=(0.0, 0.0, 0.0), euler=HOVER, gyro=HOVER, acc=(0.0, 0.0, -9.81),
-                  attitude_time_us: int | None = None, odometry_time_us: int | None = None, sensor=True) -> None:
+                  attitude_time_us: int | None = None, odometry_time_us: int | None = None, sensor=True,
+                  reset_counter: int = 0, marker: bool = False, order=("attitude", "odometry", "sensor")) -> None:
+        """One tick's frames (``order``: the order they go out in; ``marker``: the plant's restart marker)."""
         att_t = t_us if attitude_time_us is None else attitude_time_us
         odo_t = t_us if odometry_time_us is None else odometry_time_us
-        self.send(self.mav.attitude_encode(att_t // 1000, *euler, *gyro))
-        self.send(self.mav.odometry_encode(odo_t, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, *pos,
-                                           [1.0, 0.0, 0.0, 0.0], NAN, NAN, NAN, NAN, NAN, NAN,
-                                           [NAN] + [0.0] * 20, [NAN] + [0.0] * 20, 0, 6, 0))
-        if sensor:
-            self.send_sensor(t_us, gyro, acc)
+        for part in order:
+            if part == "attitude":
+                self.send(self.mav.attitude_encode(att_t // 1000, *euler, *gyro))
+            elif part == "odometry":
+                self.send(self.mav.odometry_encode(odo_t, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+                                                   *pos, [1.0, 0.0, 0.0, 0.0], NAN, NAN, NAN, NAN, NAN, NAN,
+                                                   [NAN] + [0.0] * 20, [NAN] + [0.0] * 20, reset_counter, 6, 0))
+            elif sensor:
+                self.send_sensor(t_us, gyro, acc, marker)
 
-    def send_sensor(self, t_us: int, gyro=HOVER, acc=(0.0, 0.0, -9.81)) -> None:
+    def send_sensor(self, t_us: int, gyro=HOVER, acc=(0.0, 0.0, -9.81), marker: bool = False) -> None:
+        fields = 0x1BFF | (mavlink.HIL_SENSOR_UPDATED_RESET if marker else 0)
         self.send(self.mav.hil_sensor_encode(t_us, *acc, *gyro, 0.21, 0.0, 0.43, 955.0, 0.0, 488.0, 15.0,
-                                             0x1BFF, 0))
+                                             fields, 0))
 
     def recv(self, timeout_s: float = 5.0, want: str = "HIL_ACTUATOR_CONTROLS"):
         """Next message of type ``want`` (HEARTBEATs are collected on the way); None on timeout."""
@@ -294,18 +300,66 @@ def test_repeated_sensor_gets_the_same_reply_without_a_second_step(start, plant)
     assert read_csv(ap.log_dir / "autopilot.csv")["t_us"].size == 11
 
 
-def test_time_going_back_is_a_physics_reset_that_restarts_the_scenario(start, plant):
+def test_time_going_back_is_late_input_not_a_reset(start, plant):
+    """Without the plant's restart marker, samples older than the last tick are dropped and counted: no
+    reply, no control step, no reset — a late duplicate or a reordered tick changes nothing."""
+    ap = start()
+    _hover_like_flight(plant, 30)
+    for t in (29 * PERIOD_US, 0, 10 * PERIOD_US, 28 * PERIOD_US):  # late ones, the last tick's among them
+        plant.send_tick(t)
+    plant.send_tick(5 * PERIOD_US, marker=True)  # a restart-marked sample only 0.25 s back: also late
+    replies = []
+    while (r := plant.recv(0.3)) is not None:
+        replies.append(r.time_usec)
+    assert replies == [29 * PERIOD_US]  # the repeat of the last tick gets its cached reply, nothing else does
+    r = plant.tick(30 * PERIOD_US)
+    assert r.time_usec == 30 * PERIOD_US
+    summary = ap.stop()
+    link = summary["link"]
+    assert link["resets"] == 0 and "physics reset" not in ap.output()
+    assert link["ticks"] == 31 and sum(link["rejected"].values()) == 0
+    assert link["ignored"]["late_sample"] >= 4 + 2 * 3 and link["ignored"]["duplicate_sensor"] == 1
+    log = read_csv(ap.log_dir / "autopilot.csv")
+    assert np.array_equal(log["t_us"], np.arange(31) * PERIOD_US)
+
+
+def test_the_plants_restart_markers_restart_the_flight(start, plant):
+    """ODOMETRY's reset_counter moving on, or the restart marker on a time more than the margin back, is a
+    physics reset: controller, observers and scenario start again (the same samples give the same replies)."""
     ap = start()
     rng = np.random.default_rng(7)
-    samples = [dict(pos=tuple(rng.normal(0, 0.01, 3)), euler=tuple(rng.normal(0, 0.01, 3))) for _ in range(30)]
+    samples = [dict(pos=tuple(rng.normal(0, 0.01, 3)), euler=tuple(rng.normal(0, 0.01, 3))) for _ in range(60)]
     first = [plant.tick(k * PERIOD_US, **s).controls for k, s in enumerate(samples)]
-    second = [plant.tick(k * PERIOD_US, **s).controls for k, s in enumerate(samples)]
-    assert second == first  # controller, observers and scenario restarted from scratch
+    # an in-process restart: the plant's reset_counter moves on (from tick 0: also the marker)
+    second = [plant.tick(k * PERIOD_US, reset_counter=1, marker=k == 0, **s).controls
+              for k, s in enumerate(samples)]
+    # a new plant process: reset_counter 0 again, the marker on t = 0, 0.59 s back (> the 0.5 s margin)
+    third = [plant.tick(k * PERIOD_US, marker=k == 0, **s).controls for k, s in enumerate(samples)]
+    assert second == first and third == first
     summary = ap.stop()
-    assert summary["link"]["resets"] == 1
-    assert ap.output().count("physics reset") == 1
+    assert summary["link"]["resets"] == 2 and sum(summary["link"]["rejected"].values()) == 0
+    out = ap.output()
+    assert out.count("physics reset") == 2 and "reset_counter 0 -> 1" in out and "restart marker" in out
     log = read_csv(ap.log_dir / "autopilot.csv")
-    assert log["t_us"].size == 60 and np.array_equal(log["ref_x_m"][:30], log["ref_x_m"][30:])
+    assert log["t_us"].size == 180 and np.array_equal(log["ref_x_m"][:60], log["ref_x_m"][120:])
+
+
+def test_parts_reordered_behind_their_sensor_are_waited_for(start, plant):
+    """HIL_SENSOR before its ATTITUDE and ODOMETRY (jitter): the tick is stepped once they are in, valid."""
+    ap = start()
+    _hover_like_flight(plant, 5)
+    for k in range(5, 25):
+        order = ("sensor", "odometry", "attitude") if k % 2 else ("odometry", "sensor", "attitude")
+        plant.send_tick(k * PERIOD_US, order=order)
+        r = plant.recv()
+        assert r is not None and r.time_usec == k * PERIOD_US
+    plant.send_tick(25 * PERIOD_US, order=("sensor", "attitude"))  # its ODOMETRY lost: answered, rejected
+    r = plant.recv()
+    assert r is not None and r.time_usec == 25 * PERIOD_US
+    summary = ap.stop()
+    link = summary["link"]
+    assert link["ticks"] == 26 and link["rejected"]["missing_odometry"] == 1
+    assert sum(link["rejected"].values()) == 1 and link["resets"] == 0
 
 
 def test_bad_input_is_dropped_and_counted_while_every_tick_is_answered(start, plant):

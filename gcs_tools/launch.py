@@ -25,7 +25,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 PLANT_READY = re.compile(r"sitl-plant: listening on ([\d.]+):(\d+)")
 AUTOPILOT_READY = re.compile(r"autopilot: ready: HIL ([\d.]+):(\d+)")
@@ -203,6 +203,11 @@ class TwoProcessFlight:
     ``gcs``: the autopilot's ground-station link (UDP 18570 → 14550/14540); by default on for scenario
     ``none`` (flown from ground stations) or when ``autopilot_overrides`` has a ``gcs`` table, off for
     scripted flights (like ``zenoh``: no telemetry nobody asked for, ~50 ms less start-up).
+
+    The plant's clock (docs/hil-contract.md §Clocks): lockstep (default), ``paced`` (lockstep paced to the
+    wall clock at ``speed_factor``) or ``realtime`` (free-running; ``lockstep=False`` says the same).
+    ``hil_relay(plant_port) -> port``: called once the plant's port is chosen, before the autopilot starts;
+    the autopilot sends its HIL traffic to 127.0.0.1 at the port it returns (a fault-injection proxy).
     """
 
     PORT_ATTEMPTS = 3  # a reserved plant port taken by someone else in between: start again on another
@@ -213,11 +218,14 @@ class TwoProcessFlight:
                  autopilot_overrides: Mapping[str, Any] | None = None, ports: tuple[int, int] | None = None,
                  scenario: str = "paper", ready_timeout_s: float = 20.0, python: str = sys.executable,
                  zenoh: bool = False, gcs: bool | None = None, env: Mapping[str, str] | None = None,
-                 rt_priority: int = 0) -> None:
+                 rt_priority: int = 0, paced: bool = False,
+                 hil_relay: Callable[[int], int] | None = None) -> None:
         self.out_dir = Path(out_dir)
         self.controller = controller
         self.seed = int(seed)
-        self.realtime = bool(realtime) or not lockstep  # one clock or the other
+        self.realtime = bool(realtime) or not lockstep  # free-running real time
+        self.clock = "realtime" if self.realtime else "paced" if paced else "lockstep"
+        self.hil_relay = hil_relay
         self.duration_s = float(duration_s)
         self.speed_factor = float(speed_factor)
         self.plant_overrides = dict(plant_overrides or {})
@@ -239,10 +247,9 @@ class TwoProcessFlight:
     def _plant_args(self, port: int) -> list[str]:
         args = ["-m", "sitl_plant", "--host", LOOPBACK, "--port", str(port), "--seed", str(self.seed),
                 "--duration", repr(self.duration_s), "--log-dir", str(self.out_dir)]
-        if self.realtime:
-            args += ["--realtime", "--speed-factor", repr(self.speed_factor)]
-        else:
-            args += ["--lockstep"]
+        args.append(f"--{self.clock}")
+        if self.clock != "lockstep":
+            args += ["--speed-factor", repr(self.speed_factor)]
         if "plant" in self.artifacts.config_files:
             args += ["--config", str(self.artifacts.config_files["plant"])]
         if self.rt_priority:
@@ -276,7 +283,8 @@ class TwoProcessFlight:
                 port = self.ports[0] or reserve_udp_port()
                 self._t0 = time.perf_counter()
                 self.plant = spawn_logged(self._plant_args(port), art.plant_log, self.out_dir, self.python, self.env)
-                self.autopilot = spawn_logged(self._autopilot_args(port), art.autopilot_log, self.out_dir,
+                hil_port = self.hil_relay(port) if self.hil_relay is not None else port
+                self.autopilot = spawn_logged(self._autopilot_args(hil_port), art.autopilot_log, self.out_dir,
                                               self.python, self.env)
                 try:
                     art.plant_port = int(wait_ready(self.plant, art.plant_log, PLANT_READY, "sitl-plant",
@@ -296,7 +304,7 @@ class TwoProcessFlight:
 
     # --- finish ----------------------------------------------------------------------------------------------
     def default_timeout_s(self) -> float:
-        if self.realtime:
+        if self.clock != "lockstep":
             return 30.0 + self.duration_s / self.speed_factor * 1.5
         return 60.0 + 2.0 * self.duration_s  # lockstep runs faster than real time on any sane machine
 
@@ -341,10 +349,11 @@ def fly_two_process(out_dir: str | Path, controller: str = "fxteso-asmc", seed: 
                     autopilot_overrides: Mapping[str, Any] | None = None,
                     ports: tuple[int, int] | None = None, *, speed_factor: float = 1.0,
                     timeout_s: float | None = None, zenoh: bool = False, gcs: bool = False,
-                    env: Mapping[str, str] | None = None, rt_priority: int = 0) -> FlightArtifacts:
+                    env: Mapping[str, str] | None = None, rt_priority: int = 0, paced: bool = False,
+                    hil_relay: Callable[[int], int] | None = None) -> FlightArtifacts:
     """Fly ``controller`` on the paper scenario with plant and autopilot as two processes; return the logs.
 
-    ``lockstep`` (default) or ``realtime`` (plant ``--realtime``); ``ports`` = (plant, autopilot) UDP ports
+    ``lockstep`` (default), ``paced`` (plant ``--paced``) or ``realtime`` (plant ``--realtime``); ``ports`` = (plant, autopilot) UDP ports
     on 127.0.0.1 (0 = any free port); overrides are config trees written to TOML and passed with
     ``--config``; ``zenoh`` keeps the autopilot's Zenoh telemetry on, ``gcs`` its ground-station link;
     ``env`` replaces the processes' environment; ``rt_priority`` > 0 runs both tick loops at SCHED_FIFO
@@ -354,7 +363,7 @@ def fly_two_process(out_dir: str | Path, controller: str = "fxteso-asmc", seed: 
     with TwoProcessFlight(out_dir, controller, seed, lockstep=lockstep and not realtime, duration_s=duration_s,
                           realtime=realtime, speed_factor=speed_factor, plant_overrides=plant_overrides,
                           autopilot_overrides=autopilot_overrides, ports=ports, zenoh=zenoh, gcs=gcs,
-                          env=env, rt_priority=rt_priority) as flight:
+                          env=env, rt_priority=rt_priority, paced=paced, hil_relay=hil_relay) as flight:
         return flight.wait(timeout_s)
 
 

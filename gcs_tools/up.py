@@ -26,7 +26,8 @@ ZENOH_LINE = "autopilot: Zenoh telemetry: "
 
 
 def plant_args(args, log_dir: Path | None) -> list[str]:
-    out = ["-m", "sitl_plant", "--realtime", "--speed-factor", repr(args.speed_factor), "--host", args.plant_host,
+    # paced lockstep (docs/hil-contract.md §Clocks): a busy machine slows simulated time, never flies held commands
+    out = ["-m", "sitl_plant", "--paced", "--speed-factor", repr(args.speed_factor), "--host", args.plant_host,
            "--port", str(args.plant_port), "--seed", str(args.seed), "--restart-on-peer-change"]
     if args.wind_intensity is not None:
         out += ["--wind-intensity", args.wind_intensity]

@@ -451,6 +451,7 @@ class PlantRunner:
             if late:  # PX4's simulators fly an actuator message from when it arrives: the held command
                 self.late_replies += 1
                 self._cmd, self._armed, self._cmd_t_us = cmd, armed, t_us
+                self._last_reply_ns = recv_ns  # late, but not lost
                 return None
             return Reply(t_us, cmd, armed, recv_ns)
         if lay is HEARTBEAT:

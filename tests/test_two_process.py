@@ -40,7 +40,7 @@ def test_lockstep_flight_misses_no_tick_and_tracks(clean_flight):
     art = clean_flight
     plant, autopilot = art.summaries()
     assert plant["ticks"] == TICKS and plant["resends"] == 0 and plant["deadline_misses"] == 0
-    assert not plant["bad_input"]
+    assert not plant["bad_input"] and plant["crashes"] == 0  # the paper's severe wind flips nothing
     assert autopilot["link"]["ticks"] == TICKS and sum(autopilot["drops"].values()) == 0
     assert sum(autopilot["link"]["rejected"].values()) == 0 and autopilot["link"]["resets"] == 0
 

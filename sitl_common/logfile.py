@@ -208,18 +208,21 @@ def write_json(path: str | Path, data: Any, emit: Emit | None = None) -> bool:
 
     → True if written. An error (full disk, …) leaves no partial file and gives one warning line."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
+    in_place = path.exists() and not path.is_file()  # a device or a pipe: written to, never renamed over
+    tmp = path if in_place else path.with_name(path.name + ".tmp")
     try:
         text = json.dumps(data, indent=2, sort_keys=True) + "\n"
         with open(tmp, "w", encoding="ascii") as fh:
             fh.write(text)
-        os.replace(tmp, path)
+        if not in_place:
+            os.replace(tmp, path)
         return True
     except Exception as exc:  # noqa: BLE001 - the summary must never stop the exit
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
+        if not in_place:
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
         (emit or stderr_emit)(f"warning: cannot write {path.name} ({_reason(exc)})")
         return False
 

@@ -56,7 +56,7 @@ IGNORE_KINDS = ("foreign_source", "other_imu", "duplicate_sensor", "late_sample"
                 "stale_epoch", "unhandled_type")
 #: Defaults of the time-semantics settings (``params`` fields of the same names, when present).
 RESTART_MARGIN_S = 0.5  # plant time a restart-marked HIL_SENSOR must go back to restart the flight
-ASSEMBLE_WAIT_S = 0.02  # wall time a HIL_SENSOR waits for its ATTITUDE/ODOMETRY reordered behind it
+ASSEMBLE_WAIT_S = 0.05  # wall time a HIL_SENSOR waits for its ATTITUDE/ODOMETRY reordered behind it
 HELD_RUN_WARN_TICKS = 10  # held ticks in a row (real time) that give a warning and HilClient.hil_held
 _KEEP_PARTS = 8  # ATTITUDE/ODOMETRY kept per kind, by time (a tick needs the newest; the rest is reordering)
 

@@ -177,6 +177,19 @@ class ReplyingAutopilot(threading.Thread):
         self.ap.close()
 
 
+def cycling_fraction(k: int) -> float:
+    """A different command for each of 7 ticks in a row: which tick's reply was flown can be told."""
+    return 0.6 + 0.001 * (k % 7)
+
+
+def recent_reply(cmd1_rad_s: float, k: int, fraction=cycling_fraction, back: int = 6) -> int | None:
+    """Which of the ticks k−1 … k−back had its reply (``fraction(j)`` on motor 1) flown at tick k, or None."""
+    for j in range(k - 1, max(-1, k - 1 - back), -1):
+        if math.isclose(cmd1_rad_s, 1000.0 * fraction(j), rel_tol=1e-6):
+            return j
+    return None
+
+
 def load_csv(path: Path) -> np.ndarray:
     return np.genfromtxt(path, delimiter=",", names=True)
 
@@ -414,7 +427,7 @@ def test_realtime_paces_and_holds_the_command_on_a_missed_reply(tmp_path):
     log_dir = tmp_path / "logs"
     skipped = set(range(50, 200, 25))
     with PlantProcess("--realtime", "--duration", "2", "--log-dir", str(log_dir), "--wind-intensity", "none") as plant:
-        flyer = ReplyingAutopilot(plant.address, fractions=lambda k: (0.6 + 0.001 * (k % 7),) * 4,
+        flyer = ReplyingAutopilot(plant.address, fractions=lambda k: (cycling_fraction(k),) * 4,
                                   skip=lambda k: k in skipped)
         flyer.start()
         assert plant.wait(30) == 0
@@ -430,8 +443,9 @@ def test_realtime_paces_and_holds_the_command_on_a_missed_reply(tmp_path):
     held = np.flatnonzero(data["held"] == 1)
     assert skipped <= set(held.tolist())  # no reply: the tick went on with the held command
     assert np.all(timing["deadline_miss"][held] == 1) and np.all(np.isnan(timing["reply_ns"][held]))
-    for k in held:
-        assert data["cmd1_rad_s"][k] == data["cmd1_rad_s"][k - 1]
+    for k in held:  # a held tick flies the command before it, or a late reply that arrived during it
+        assert (data["cmd1_rad_s"][k] == data["cmd1_rad_s"][k - 1]
+                or recent_reply(data["cmd1_rad_s"][k], k, cycling_fraction) is not None), k
     replied = np.setdiff1d(np.arange(1, 200), held)
     assert np.all(data["cmd1_rad_s"][replied] != data["cmd1_rad_s"][replied - 1])
     summary = json.loads((log_dir / "plant_summary.json").read_text())

@@ -15,7 +15,6 @@ Pieces (each small, each replaceable):
 
 from __future__ import annotations
 
-import json
 import os
 import select
 import time
@@ -30,6 +29,7 @@ from autopilot.mavlink.router import Router
 from autopilot.timing import TickTimer
 from autopilot.vehicle.vehicle import Vehicle
 from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, resolve_ipv4
+from sitl_common.logfile import write_json
 from sitl_common.tickloop import IdleCollector
 
 SYSTEM_ID = 1
@@ -61,7 +61,8 @@ class AutopilotApp:
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
         self.log_dir = log_dir
-        self.tlog = TlogWriter(log_dir / "autopilot.tlog") if log_dir is not None and config.log.tlog else None
+        self.tlog = TlogWriter(log_dir / "autopilot.tlog", emit=log) if log_dir is not None and config.log.tlog \
+            else None
         self.decoder = DatagramDecoder(self._on_drop)
         self.hil_socket = MavlinkSocket((hil.bind_host, hil.bind_port), FrameEncoder(SYSTEM_ID, COMPONENT_ID),
                                         self.decoder, self.tlog)
@@ -74,7 +75,7 @@ class AutopilotApp:
                            mission=mission)
 
         self.core = VehicleCore(config, make_vehicle, log=log)
-        self.flight_log = FlightLog(log_dir / "autopilot.csv", config.log.flush_rows) if log_dir else None
+        self.flight_log = FlightLog(log_dir / "autopilot.csv", config.log.flush_rows, emit=log) if log_dir else None
         if self.flight_log is not None:
             self.core.listeners.append(self.flight_log.log_tick)
         self.link = HilLink(hil, self.plant, config.vehicle.omega_max_rad_s, self.core, self._send_hil_frame,
@@ -84,7 +85,7 @@ class AutopilotApp:
         #: (socket, router) pairs served by the loop, the HIL socket first; the GCS link adds its own pair.
         self.endpoints: list[tuple[Any, Router]] = [(self.hil_socket, self.hil_router)]
         self.gcs = None
-        self.gcs_tlog = TlogWriter(log_dir / "gcs.tlog") if log_dir is not None and config.log.tlog \
+        self.gcs_tlog = TlogWriter(log_dir / "gcs.tlog", emit=log) if log_dir is not None and config.log.tlog \
             and config.gcs.enabled else None  # the ground-station side, apart from the HIL traffic
         if config.gcs.enabled:
             from autopilot.mavlink.gcs import GroundStationLink
@@ -240,8 +241,8 @@ class AutopilotApp:
             if tlog is not None:
                 tlog.close()
         if self.log_dir is not None:
-            self.timer.write_csv(self.log_dir / "autopilot_timing.csv")
-            (self.log_dir / "autopilot_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            self.timer.write_csv(self.log_dir / "autopilot_timing.csv", emit=self._log)
+            write_json(self.log_dir / "autopilot_summary.json", summary, emit=self._log)
         self.hil_socket.close()
         if self.gcs is not None:
             self.gcs.close()  # flushes accepted parameters to the file

@@ -146,11 +146,15 @@ class HilParams:
     plant_timeout_s: float = 2.0  # no HIL_SENSOR for this long: "plant lost"
     lockstep: bool = True  # set HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP in every reply
     rx_budget: int = 256  # datagrams drained per wake-up (bounds the work a flood can cause)
+    restart_margin_s: float = 0.5  # a marked sample must go back more than this to be the plant's restart
+    assemble_wait_s: float = 0.05  # wait this long for a HIL_SENSOR's late ATTITUDE/ODOMETRY before rejecting it
+    held_run_warn_ticks: int = 10  # a run of this many held ticks (real-time plant) is a warning and a failsafe
 
     def validate(self) -> None:
         check(0 < self.plant_port < 65536, "plant_port", "must be a UDP port", self.plant_port)
         check(0 <= self.bind_port < 65536, "bind_port", "must be a UDP port (0 = any free port)", self.bind_port)
-        check_positive(self, "heartbeat_hz", "plant_timeout_s", "rx_budget")
+        check_positive(self, "heartbeat_hz", "plant_timeout_s", "rx_budget", "held_run_warn_ticks")
+        check_positive(self, "restart_margin_s", "assemble_wait_s", allow_zero=True)
 
 
 @dataclass(frozen=True)

@@ -144,6 +144,11 @@ class VehicleCore:
         for listener in self.listeners:
             listener(rec)
 
+    def hil_held(self, run_ticks: int, total_ticks: int) -> None:
+        """The real-time plant flew our command held for ``run_ticks`` ticks in a row (our replies came late): the
+        loop cannot keep up, so the commander's overload failsafe lands the vehicle (docs/commander.md)."""
+        self.vehicle.commander.loop_overload(run_ticks)
+
     def hil_reset(self) -> None:
         """The plant restarted its flight: a new vehicle (disarmed, fresh commander and estimate; the mission and
         a scripted scenario start over), as ArduPilot's physics reset."""

@@ -17,9 +17,10 @@ reply has been sent and written every ``flush_rows`` rows.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 from autopilot.control.types import CHANNELS
+from sitl_common.logfile import CsvLog, Emit
 from sitl_common.logtable import NAN, Group, LogLayout
 
 _XYZ = ("x", "y", "z")
@@ -73,54 +74,15 @@ AUTOPILOT_LOG = LogLayout([
 AUTOPILOT_COLUMNS = AUTOPILOT_LOG.columns
 
 
-class CsvLog:
-    """Header row, then rows formatted with one precompiled %-format; buffered, written every N rows."""
-
-    def __init__(self, path: str | Path, columns: Sequence[str], n_int_columns: int = 0,
-                 flush_rows: int = 500, float_format: str = "%.9g") -> None:
-        self.path = Path(path)
-        self.columns = tuple(columns)
-        self._format = ",".join(["%d"] * n_int_columns + [float_format] * (len(columns) - n_int_columns)) + "\n"
-        self._flush_rows = flush_rows
-        self._lines: list[str] = []
-        self.rows = 0
-        self._file = self.path.open("w", encoding="ascii", newline="")
-        self._file.write(",".join(self.columns) + "\n")
-
-    def append(self, row: tuple) -> None:
-        if len(row) != len(self.columns):
-            raise ValueError(f"{self.path.name}: row has {len(row)} values, header has {len(self.columns)}")
-        self._lines.append(self._format % row)
-        self.rows += 1
-        if len(self._lines) >= self._flush_rows:
-            self.flush()
-
-    def flush(self) -> None:
-        if self._file is not None and self._lines:
-            self._file.write("".join(self._lines))
-            self._lines.clear()
-
-    def close(self) -> None:
-        if self._file is not None:
-            self.flush()
-            self._file.close()
-            self._file = None
-
-    def __enter__(self) -> "CsvLog":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
 class FlightLog(CsvLog):
     """``autopilot.csv``: rows of :data:`AUTOPILOT_LOG`, one per :class:`autopilot.core.TickRecord`."""
 
-    def __init__(self, path: str | Path, flush_rows: int = 500) -> None:
-        super().__init__(path, AUTOPILOT_COLUMNS, AUTOPILOT_LOG.n_int, flush_rows)
+    def __init__(self, path: str | Path, flush_rows: int = 500, emit: Emit | None = None) -> None:
+        super().__init__(path, AUTOPILOT_COLUMNS, flush_rows, eager=True, float_format="%.9g",
+                         n_int_columns=AUTOPILOT_LOG.n_int, emit=emit)
 
     def log_tick(self, rec: Any) -> None:
         self.append(AUTOPILOT_LOG.row(rec))
 
 
-__all__ = ["AUTOPILOT_LOG", "AUTOPILOT_COLUMNS", "CsvLog", "FlightLog"]
+__all__ = ["AUTOPILOT_LOG", "AUTOPILOT_COLUMNS", "FlightLog"]

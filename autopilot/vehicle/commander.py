@@ -333,6 +333,15 @@ class Commander:
         if text:
             nav.announce(INFO, text)
 
+    def loop_overload(self, held_ticks: int) -> None:
+        """The plant reports it had to hold our command for ``held_ticks`` ticks in a row (the control loop falls
+        behind real time): warned, and in the air the vehicle lands (the ticks that do arrive are flown)."""
+        if not self.in_air or self.mode in (FlightMode.LAND, FlightMode.DESCEND):
+            self.nav.announce(WARNING, f"Control loop late: {held_ticks} ticks held")
+            return
+        self.nav.announce(CRITICAL, f"Failsafe: loop late ({held_ticks} held), landing")
+        self._enter(FlightMode.LAND)
+
     # ====================================================================================== scenarios
     def start_scenario(self, source: ReferenceSource) -> None:
         """Fly ``source`` in Offboard as soon as the pre-arm checks pass (``autopilot --scenario ...``): the

@@ -13,14 +13,13 @@ Since F/m_u = b̂u − g e3 (``diagnostics.nominal_input``), the drag accelerati
 with the true mass m taken from the hover thrust the vehicle learns (m ≈ T_hover/g): this removes the
 nominal-mass error (m = 2 kg flown with m_u = 1.75 kg reads as a 6 m/s downdraft otherwise); a steady vertical
 wind cannot be told from a mass error in hover and is trimmed out with it. The drag acceleration and the
-velocity are low-passed (τ = 1 s, WIND_COV's "1 Hz"), then eq 22, D = −½ρBA(ḋ − v_w)|ḋ − v_w| per axis, gives
+velocity are low-passed (τ = :data:`TAU_S`), then eq 22, D = −½ρBA(ḋ − v_w)|ḋ − v_w| per axis, gives
 
     v_w = ḋ + sign(D)·√(2|D|/(ρBA)).
 
 The variability (WIND_COV var_horiz / var_vert, 1-STD in m/s as the spec says) is the deviation of the
-estimate about its 10 s mean. The filter steps every :data:`UPDATE_PERIOD_S` of flight on that tick's values
-(the observers' z3 is itself a smooth signal, and the 1 s low-pass sits a decade below the 5 Hz Nyquist rate of
-that step): the other ticks cost one addition.
+estimate about its 10 s mean. The filter steps every :data:`UPDATE_PERIOD_S` on the mean of the ticks in
+between (a boxcar before the low-pass, far below its corner): the other ticks cost a few additions.
 """
 
 from __future__ import annotations
@@ -30,8 +29,9 @@ import math
 from autopilot.config import VehicleModel
 from autopilot.control.types import ControllerDiagnostics, Vec3
 
-#: Time constant (s) of the low-pass on the drag acceleration before the eq 22 inversion (WIND_COV: "1 Hz").
-TAU_S = 1.0
+#: Time constant (s) of the low-pass on the drag acceleration before the eq 22 inversion. The inversion's square
+#: root magnifies noise about zero drag (a calm axis), so the estimate is smoothed over a few seconds.
+TAU_S = 2.0
 #: Time constant (s) of the slow mean the variability (1-STD) is measured against.
 VARIABILITY_TAU_S = 10.0
 #: The filter's step (s): the ticks in between are averaged.
@@ -71,21 +71,33 @@ class WindEstimator:
         self.wind_ned_mps: tuple[float, float, float] | None = None
         self._mean: list[float] | None = None
         self._var = [0.0, 0.0, 0.0]
-        self._since_step_s = 0.0  # flight time since the last filter step
+        self._window = [0.0] * 7  # Σ dt, Σ z3·dt (3), Σ velocity·dt (3) since the last filter step
 
     def update(self, dt_s: float, diagnostics: ControllerDiagnostics, velocity_ned_mps: Vec3,
                hover_thrust_n: float) -> None:
-        self._since_step_s += dt_s
-        if self._since_step_s < UPDATE_PERIOD_S - 1e-9 and self.wind_ned_mps is not None:
+        w = self._window
+        zx, zy, zz = diagnostics.z3[:3]
+        vx, vy, vz = velocity_ned_mps
+        if not (dt_s > 0.0 and math.isfinite(zx + zy + zz + vx + vy + vz)):
+            return
+        w[0] += dt_s
+        w[1] += zx * dt_s
+        w[2] += zy * dt_s
+        w[3] += zz * dt_s
+        w[4] += vx * dt_s
+        w[5] += vy * dt_s
+        w[6] += vz * dt_s
+        if w[0] < UPDATE_PERIOD_S - 1e-9:
             return
         m = self.model
         hover_mass = hover_thrust_n / m.gravity_mps2
-        acc = drag_acceleration_ned(diagnostics, m.mass_kg, hover_mass, m.gravity_mps2)
-        vel = tuple(velocity_ned_mps)
-        if not (self._since_step_s > 0.0 and hover_mass > 0.0 and math.isfinite(sum(acc) + sum(vel))):
-            return
-        span, self._since_step_s = self._since_step_s, 0.0
-        self._step(span, acc, vel, hover_mass)
+        span = w[0]
+        self._window = [0.0] * 7
+        if hover_mass > 0.0:  # D/m from the window's mean z3 and this tick's b̂u (the thrust changes slowly)
+            mean = ControllerDiagnostics(z3=(w[1] / span, w[2] / span, w[3] / span),
+                                         nominal_input=diagnostics.nominal_input)
+            self._step(span, drag_acceleration_ned(mean, m.mass_kg, hover_mass, m.gravity_mps2),
+                       (w[4] / span, w[5] / span, w[6] / span), hover_mass)
 
     def _step(self, dt_s: float, acc: Vec3, vel: Vec3, hover_mass: float) -> None:
         m = self.model
@@ -108,8 +120,8 @@ class WindEstimator:
 
     @property
     def pending(self) -> bool:
-        """Flight time has passed since the last filter step."""
-        return self._since_step_s > 0.0
+        """Samples are waiting for the next filter step."""
+        return self._window[0] > 0.0
 
     @property
     def std_horizontal_mps(self) -> float:

@@ -1,8 +1,19 @@
-# fxt-sitl: plant, autopilot and ground tools in one image (docs/zenoh.md, "Docker compose").
-#   docker build -t fxt-sitl .      then      docker compose up
-FROM python:3.11-slim
+# fxt-sitl: plant, autopilot and ground tools in one image (docs/docker.md).
+#   with registry access:  docker compose up --build     (python:3.11-slim; dependencies from PyPI)
+#   offline:               make images                   (a Debian base made on the host; wheels in docker/wheels)
+ARG BASE_IMAGE=python:3.11-slim
 
-ENV PYTHONDONTWRITEBYTECODE=1 \
+# --- dependencies: a venv built apart, so the wheels never reach the final image -------------------------------
+FROM ${BASE_IMAGE} AS deps
+COPY pyproject.toml docker/requirements.py docker/install-deps.sh /tmp/build/
+# Wheels in docker/wheels (make images downloads them) are installed with no index; an empty folder: PyPI.
+COPY docker/wheels/ /tmp/wheels/
+RUN sh /tmp/build/install-deps.sh /tmp/build/pyproject.toml /tmp/wheels
+
+# --- the image ---------------------------------------------------------------------------------------------------
+FROM ${BASE_IMAGE}
+ENV PATH=/opt/venv/bin:$PATH \
+    PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
@@ -11,26 +22,21 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin sitl \
     && mkdir /data && chown sitl:sitl /data  # the autopilot's saved parameters (a volume in compose)
 
+# Dependency layer: changes only with pyproject.toml or the wheels, so editing the source never reinstalls them.
+COPY --from=deps /opt/venv /opt/venv
+
+# Source layer: the package itself (console scripts sitl-plant, autopilot, sitl), built with no network.
 WORKDIR /opt/fxt-sitl
-
-# Dependency layer: only pyproject.toml is copied, so editing the source never reinstalls numpy, scipy, zenoh.
-COPY pyproject.toml ./
-RUN python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" \
-        > /tmp/requirements.txt \
-    && pip install -r /tmp/requirements.txt \
-    && rm /tmp/requirements.txt
-
-# The package itself (console scripts: sitl-plant, autopilot, sitl).
-COPY README.md ./
+COPY pyproject.toml README.md ./
 COPY sitl_common ./sitl_common
 COPY sitl_plant ./sitl_plant
 COPY autopilot ./autopilot
 COPY gcs_tools ./gcs_tools
-RUN pip install --no-deps . && rm -rf build *.egg-info
+RUN pip install --quiet --no-deps --no-build-isolation --no-index . && rm -rf build *.egg-info
 
 USER sitl
 WORKDIR /home/sitl
 
-# 4560/udp plant HIL, 14550/udp GCS (outbound), 7447/tcp Zenoh
-EXPOSE 4560/udp 7447/tcp
+# 4560/udp plant HIL, 18570/udp GCS link (ground stations that speak first), 7447/tcp Zenoh
+EXPOSE 4560/udp 18570/udp 7447/tcp
 CMD ["sitl", "--help"]

@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "gcs_tools.mission_cmd",
     "gcs_tools.vehicle_cmd",
     "gcs_tools.up",
+    "gcs_tools.health",
 )
 
 

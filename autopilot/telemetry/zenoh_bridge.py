@@ -342,6 +342,7 @@ class TickTelemetry:
     ``rec`` is the app's TickRecord (t_us, armed, reference, measurement, command). ``status()``
     (optional) returns the keyword arguments of :func:`schema.status`; by default mode is the run's
     scenario. Payloads are built only for due topics, so a tick costs a few dict look-ups otherwise.
+    It also counts the ticks answered and when the last one was (:meth:`loop_state`, for ``sitl health``).
     """
 
     def __init__(self, bridge: ZenohBridge, config: AutopilotConfig, timer=None,
@@ -355,8 +356,19 @@ class TickTelemetry:
         self.window = max(1, int(round(config.controller.rate_hz)))  # timing over the last second of ticks
         self.status = status or (lambda: {"mode": config.run.scenario.upper(), "armed": self._armed})
         self._armed = False
+        self.ticks = 0
+        self._last_tick_s: float | None = None
+
+    def loop_state(self) -> dict:
+        """The ``loop`` of the snapshot: HIL ticks answered so far, wall-clock seconds since the last (None
+        before the first), the loop's rate."""
+        last = self._last_tick_s
+        return {"ticks": self.ticks, "since_tick_s": None if last is None else time.monotonic() - last,
+                "rate_hz": self.rate_hz}
 
     def __call__(self, rec) -> None:
+        self.ticks += 1
+        self._last_tick_s = time.monotonic()
         b, t = self.bridge, rec.t_us * 1e-6
         self._armed = bool(rec.armed)
         meas, cmd, ref = rec.measurement, rec.command, rec.reference
@@ -392,7 +404,7 @@ def attach_telemetry(app, environ: Mapping[str, str] | None = None) -> ZenohBrid
     core_status = getattr(app.core, "status", None)
 
     def snapshot() -> dict:
-        snap = {"controller": config.controller.name, "scenario": config.run.scenario}
+        snap = {"controller": config.controller.name, "scenario": config.run.scenario, "loop": ticks.loop_state()}
         if core_status is not None:
             snap["status"] = core_status()
         return snap
@@ -402,7 +414,8 @@ def attach_telemetry(app, environ: Mapping[str, str] | None = None) -> ZenohBrid
 
     bridge = ZenohBridge(config.zenoh, snapshot=snapshot, parameters=parameter_values if store is not None else None,
                          environ=environ)
-    app.core.listeners.append(TickTelemetry(bridge, config, getattr(app, "timer", None), status=core_status))
+    ticks = TickTelemetry(bridge, config, getattr(app, "timer", None), status=core_status)
+    app.core.listeners.append(ticks)
     return bridge
 
 

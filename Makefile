@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: fly test bench clean sysdeps
+.PHONY: fly test bench clean sysdeps images
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -15,12 +15,18 @@ $(STAMP): pyproject.toml
 fly: $(STAMP)  ## the main job: the paper's 60 s flight, in-process, with its metrics table and plots
 	$(BIN)/sitl fly paper --inprocess --out runs/paper
 
-# Debian's docker-compose validates docker-compose.yml offline in the tests (no Docker engine needed).
+# Debian's packages the tests need: docker-compose (the compose tests, with the machine's Docker engine) and
+# debootstrap (the offline base image of `make images`).
+SYSDEPS := docker-compose debootstrap
 sysdeps:
-	@command -v docker-compose >/dev/null 2>&1 || { \
+	@missing=""; for p in $(SYSDEPS); do command -v $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq docker-compose >/dev/null; \
-	  else echo "note: docker-compose not installed; the compose validation test will be skipped"; fi; }
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	  else echo "note: not installed:$$missing (apt-get install$$missing); the Docker tests need them"; fi; fi
+
+images: $(STAMP) sysdeps  ## the Docker images without a registry: Debian base + wheels from the host (docs/docker.md)
+	PIP="$(BIN)/python -m pip" sh docker/build-images.sh
 
 test: $(STAMP) sysdeps  ## the test suite
 	$(BIN)/python -m pytest -q

@@ -19,7 +19,8 @@ if [ "$have" = "$RECIPE" ]; then
     echo "base image $TAG is up to date (recipe $RECIPE)"
     exit 0
 fi
-command -v debootstrap >/dev/null || { echo "$0: debootstrap not found (apt-get install debootstrap)" >&2; exit 1; }
+command -v debootstrap >/dev/null || { echo "$0: debootstrap not found (make sysdeps, or apt-get install debootstrap)" >&2; exit 1; }
+[ "$(id -u)" = 0 ] || { echo "$0: debootstrap needs root (run make images as root once; the image is cached)" >&2; exit 1; }
 
 rootfs=$(mktemp -d "${TMPDIR:-/tmp}/fxt-sitl-rootfs.XXXXXX")
 trap 'rm -rf "$rootfs"' EXIT

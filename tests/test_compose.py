@@ -146,7 +146,7 @@ def test_services_images_profiles_and_health_checks(compose):
 
 
 def test_every_command_and_health_check_is_a_real_entry_point_with_valid_flags(compose):
-    services = {**compose["services"]}
+    services = compose["services"]
     parsed = {name: parse_command(services[name]["command"]) for name in SITL_SERVICES}
     assert parsed["plant"].realtime and parsed["plant"].port == 4560 and parsed["plant"].restart_on_peer_change
     assert parsed["autopilot"].plant == "plant:4560"

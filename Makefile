@@ -19,7 +19,8 @@ fly: $(STAMP)  ## the main job: the paper's 60 s flight, in-process, with its me
 # debootstrap (the offline base image of `make images`).
 SYSDEPS := docker-compose debootstrap
 sysdeps:
-	@missing=""; for p in $(SYSDEPS); do command -v $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	@PATH="$$PATH:/usr/sbin:/sbin"; missing=""; \
+	for p in $(SYSDEPS); do command -v $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \

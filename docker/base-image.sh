@@ -4,15 +4,19 @@
 #
 #   docker/base-image.sh [TAG]          (default fxt-sitl-base:bookworm; needs root, debootstrap, docker)
 #
-# Cached: an image of TAG whose label fxt-sitl.recipe matches this script's checksum is kept as it is, so a
-# second run takes a second. DEBIAN_MIRROR overrides the mirror (default deb.debian.org).
+# Cached: an image of TAG whose label fxt-sitl.recipe matches the recipe below (suite, packages, what is pruned)
+# is kept as it is, so a second run takes a second. DEBIAN_MIRROR overrides the mirror (default deb.debian.org).
 set -eu
 
 TAG=${1:-fxt-sitl-base:bookworm}
 SUITE=bookworm
 PACKAGES=python3,python3-venv
+# What a container never reads: package lists and caches, documentation, manuals, translations, logs.
+PRUNE="var/lib/apt/lists/* var/cache/apt/* var/cache/debconf/*-old usr/share/doc/* usr/share/man/* usr/share/info/*
+       usr/share/locale/* var/log/*.log var/log/apt/*"
 MIRROR=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
-RECIPE=$(sha256sum "$0" | cut -c1-16)
+RECIPE=$(set -f; printf '%s\n' 1 "$SUITE" "$PACKAGES" $PRUNE | sha256sum | cut -c1-16)  # 1: bump if the method changes
+PATH=$PATH:/usr/sbin:/sbin  # debootstrap lives there; not on every PATH
 
 have=$(docker image inspect --format '{{ index .Config.Labels "fxt-sitl.recipe" }}' "$TAG" 2>/dev/null || true)
 if [ "$have" = "$RECIPE" ]; then
@@ -28,10 +32,7 @@ echo "debootstrap $SUITE ($PACKAGES) from $MIRROR ..."
 debootstrap --variant=minbase --include="$PACKAGES" "$SUITE" "$rootfs" "$MIRROR" >"$rootfs.log" 2>&1 \
     || { tail -20 "$rootfs.log" >&2; rm -f "$rootfs.log"; exit 1; }
 rm -f "$rootfs.log"
-# What a container never reads: package lists and caches, documentation, manuals, translations, logs.
-rm -rf "$rootfs"/var/lib/apt/lists/* "$rootfs"/var/cache/apt/* "$rootfs"/var/cache/debconf/*-old \
-       "$rootfs"/usr/share/doc/* "$rootfs"/usr/share/man/* "$rootfs"/usr/share/info/* \
-       "$rootfs"/usr/share/locale/* "$rootfs"/var/log/*.log "$rootfs"/var/log/apt/*
+(cd "$rootfs" && rm -rf $PRUNE)  # the patterns expand inside the new root
 tar -C "$rootfs" --numeric-owner -c . | docker import \
     --change "LABEL fxt-sitl.recipe=$RECIPE" \
     --change 'ENV PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin LANG=C.UTF-8' \

@@ -53,6 +53,8 @@ services:
     <<: *sitl
     command: ["autopilot", "--plant", "plant:4560"]
     environment:
+      AUTOPILOT_HIL__BIND_HOST: 0.0.0.0 # reachable from the plant's container
+      AUTOPILOT_GCS__LISTEN_HOST: 0.0.0.0 # reachable through the published port below
       AUTOPILOT_ZENOH__CONNECT: tcp/zenoh:7447 # join the router; reconnects when it restarts
       AUTOPILOT_ZENOH__LISTEN: tcp/127.0.0.1:7448 # in-container endpoint for the health check
       AUTOPILOT_ZENOH__VEHICLE: "1"

@@ -3,13 +3,15 @@ the plant and the autopilot fly their HIL loop, unhealthy (exit 1, one line sayi
 frozen (SIGSTOP), healthy again when it resumes; the router check against a live `sitl router` and against
 nothing. Plus the verdicts on made-up snapshots and /proc/net/snmp readings.
 
-The plant check counts the UDP datagrams of the whole network namespace: here plant and autopilot share it
-(in compose each has its own). Ports 25300-25399.
+The plant check counts the UDP datagrams of the whole network namespace, so the live pair runs in a private one
+(``unshare --net``, entered with ``nsenter``; root, as on this project's machines and CI): there plant and
+autopilot share it, in compose each has its own. Ports 25300-25399.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -36,15 +38,16 @@ def free_port(kind: int) -> int:
     raise RuntimeError("no free port in 25300-25399")
 
 
-def health(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gcs_tools.health", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=timeout_s)
+def health(*args: str, netns: list[str] = (), timeout_s: float = 30.0) -> subprocess.CompletedProcess:
+    return subprocess.run([*netns, sys.executable, "-m", "gcs_tools.health", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout_s)
 
 
-def wait_exit_code(args: tuple[str, ...], code: int, within_s: float) -> subprocess.CompletedProcess:
+def wait_exit_code(args: tuple[str, ...], code: int, within_s: float, netns: list[str] = ()
+                   ) -> subprocess.CompletedProcess:
     deadline = time.monotonic() + within_s
     while True:
-        out = health(*args)
+        out = health(*args, netns=netns)
         if out.returncode == code or time.monotonic() > deadline:
             return out
         time.sleep(0.3)
@@ -78,18 +81,27 @@ def test_traffic_verdict_needs_both_directions_at_the_rate(tmp_path):
 
 @pytest.fixture
 def flying_pair(tmp_path):
-    """A real-time plant and a GCS-flown autopilot (as compose runs them), the autopilot listening on Zenoh."""
-    plant_port = free_port(socket.SOCK_DGRAM)
-    endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    """A real-time plant and a GCS-flown autopilot (as compose runs them) in a network namespace of their own,
+    the autopilot listening on Zenoh there; → (plant process, endpoint, the nsenter prefix of the namespace)."""
+    if os.geteuid() != 0 or not (shutil.which("unshare") and shutil.which("nsenter") and shutil.which("ip")):
+        pytest.skip("a private network namespace needs root, unshare, nsenter and ip")
+    holder = subprocess.Popen(["unshare", "--net", "sh", "-c", "ip link set lo up && echo up && exec sleep 600"],
+                              stdout=subprocess.PIPE, text=True)  # holds the namespace until killed
+    assert holder.stdout.readline().strip() == "up"
+    netns = ["nsenter", f"--net=/proc/{holder.pid}/ns/net"]
+    plant_port, endpoint = 4560, "tcp/127.0.0.1:7447"  # the namespace is empty: the defaults are free
     env = {**os.environ, "AUTOPILOT_GCS__LISTEN_PORT": "0", "AUTOPILOT_GCS__OUTPUTS": "", "PYTHONUNBUFFERED": "1"}
-    plant = subprocess.Popen([str(BIN / "sitl-plant"), "--realtime", "--host", "127.0.0.1", "--port", str(plant_port)],
+    plant = subprocess.Popen([*netns, str(BIN / "sitl-plant"), "--realtime", "--host", "127.0.0.1",
+                              "--port", str(plant_port)],
                              stdout=(tmp_path / "plant.log").open("w"), stderr=subprocess.STDOUT)
-    autopilot = subprocess.Popen([str(BIN / "autopilot"), "--plant", f"127.0.0.1:{plant_port}",
+    autopilot = subprocess.Popen([*netns, str(BIN / "autopilot"), "--plant", f"127.0.0.1:{plant_port}",
                                   "--zenoh-listen", endpoint], env=env,
                                  stdout=(tmp_path / "autopilot.log").open("w"), stderr=subprocess.STDOUT)
     try:
-        yield plant, endpoint
+        yield plant, endpoint, netns
     finally:
+        holder.kill()
+        holder.wait()
         for proc in (autopilot, plant):
             if proc.poll() is None:
                 os.kill(proc.pid, signal.SIGCONT)
@@ -102,23 +114,23 @@ def flying_pair(tmp_path):
 
 
 def test_health_checks_tell_a_flying_loop_from_a_frozen_plant(flying_pair):
-    plant, endpoint = flying_pair
+    plant, endpoint, netns = flying_pair
     autopilot_check = ("autopilot", "--connect", endpoint, "--max-age", "1")
-    up = wait_exit_code(autopilot_check, 0, within_s=30)
+    up = wait_exit_code(autopilot_check, 0, within_s=30, netns=netns)
     assert up.returncode == 0 and "HIL ticks answered" in up.stdout, up.stdout + up.stderr
-    traffic = health("plant", "--window", "1")
+    traffic = health("plant", "--window", "1", netns=netns)
     assert traffic.returncode == 0 and "HIL ticks exchanged" in traffic.stdout, traffic.stdout + traffic.stderr
 
     os.kill(plant.pid, signal.SIGSTOP)  # a plant that hangs: no ticks, no replies
     try:
-        stale = wait_exit_code(autopilot_check, 1, within_s=10)
+        stale = wait_exit_code(autopilot_check, 1, within_s=10, netns=netns)
         assert stale.returncode == 1 and "last HIL tick" in stale.stderr, stale.stdout + stale.stderr
         assert stale.stderr.count("\n") == 1  # one line
-        quiet = health("plant", "--window", "1")
+        quiet = health("plant", "--window", "1", netns=netns)
         assert quiet.returncode == 1 and "no autopilot is answering" in quiet.stderr, quiet.stdout + quiet.stderr
     finally:
         os.kill(plant.pid, signal.SIGCONT)
-    back = wait_exit_code(autopilot_check, 0, within_s=15)
+    back = wait_exit_code(autopilot_check, 0, within_s=15, netns=netns)
     assert back.returncode == 0, back.stdout + back.stderr
 
 
@@ -138,7 +150,7 @@ def test_router_check_routes_a_query_through_a_live_router():
 
 
 def test_a_plain_peer_is_not_a_router(flying_pair):
-    _, endpoint = flying_pair  # the autopilot's own listening peer session
-    wait_exit_code(("autopilot", "--connect", endpoint), 0, within_s=30)
-    peer = health("router", "--connect", endpoint, "--timeout", "1")
+    _, endpoint, netns = flying_pair  # the autopilot's own listening peer session
+    wait_exit_code(("autopilot", "--connect", endpoint), 0, within_s=30, netns=netns)
+    peer = health("router", "--connect", endpoint, "--timeout", "1", netns=netns)
     assert peer.returncode == 1 and "is not a router" in peer.stderr, peer.stdout + peer.stderr

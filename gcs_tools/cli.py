@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "gcs_tools.up",
     "gcs_tools.sweep",
     "gcs_tools.tune",
+    "gcs_tools.health",
 )
 
 

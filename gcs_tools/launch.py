@@ -3,6 +3,8 @@
 :func:`fly_two_process` is the blocking one-call form; :class:`TwoProcessFlight` is the same as a context
 manager for callers that act during the flight (tests sending traffic at the running processes). Both
 processes log into ``out_dir``; their stdout/stderr go to ``plant.log`` and ``autopilot.log`` there.
+``out_dir`` may be relative to the caller's working directory: it is resolved once, here, and both
+processes get absolute paths (they run with ``out_dir`` as their working directory).
 Both processes start at the same moment (start-up, ~0.2–0.4 s each, overlaps on two cores): the plant's
 port is chosen before either starts (:func:`reserve_udp_port` when it is 0; a plant that then cannot bind
 it is started again on another), and the autopilot's fast connect HEARTBEAT (every 20 ms until the
@@ -214,7 +216,7 @@ class TwoProcessFlight:
                  scenario: str = "paper", ready_timeout_s: float = 20.0, python: str = sys.executable,
                  zenoh: bool = False, gcs: bool | None = None, env: Mapping[str, str] | None = None,
                  rt_priority: int = 0) -> None:
-        self.out_dir = Path(out_dir)
+        self.out_dir = Path(out_dir).resolve()  # the children run in out_dir: every path they get is absolute
         self.controller = controller
         self.seed = int(seed)
         self.realtime = bool(realtime) or not lockstep  # one clock or the other

@@ -2,15 +2,18 @@
 
 Each subcommand lives in its own module exposing ``register(subparsers)``, which adds an
 argparse parser whose ``func(args) -> int`` runs it. Configuration errors print one line
-naming the field and exit with status 2.
+naming the field and exit with status 2; a plant or autopilot process that fails prints one line naming
+the process and its error (and where its log is) and exits with status 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
+from gcs_tools.launch import FlightError
 from sitl_common.config import ConfigError
 
 #: Modules that contribute subcommands, in help order.
@@ -43,8 +46,14 @@ def dispatch(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> 
     except ConfigError as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
+    except FlightError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `sitl ... | head`: the reader left; no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 def main(argv: list[str] | None = None) -> int:

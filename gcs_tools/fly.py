@@ -13,11 +13,10 @@ from rich.progress import Progress
 from rich.table import Table
 
 from autopilot.config import CONTROLLER_NAMES, AutopilotConfig
-from autopilot.config import load_config as load_autopilot_config
+from gcs_tools.configs import autopilot_config, flags, plant_config
 from gcs_tools.metrics import AXES, METRIC_NAMES, PAPER_TABLE1, FlightRecord, flight_metrics, summarize
 from sitl_common.config import ConfigError
 from sitl_plant.config import PlantConfig
-from sitl_plant.config import load_config as load_plant_config
 
 SCENARIOS = ("paper",)
 SECTIONS = (("position", "Quadrotor position error [m]"),
@@ -31,10 +30,12 @@ def register(sub) -> None:
     p.add_argument("scenario", choices=SCENARIOS)
     p.add_argument("--inprocess", action="store_true",
                    help="plant and controller in one process (no sockets); default: two processes over MAVLink")
-    p.add_argument("--controller", default="fxteso-asmc", metavar="NAME",
-                   help=f"one of {', '.join(CONTROLLER_NAMES)}, or 'all'")
+    p.add_argument("--controller", default=None, metavar="NAME",
+                   help=f"one of {', '.join(CONTROLLER_NAMES)}, or 'all' (default: the autopilot configuration's "
+                        "controller.name, fxteso-asmc)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--seed", type=int, default=None, help="seed of every random stream (default 0)")
+    g.add_argument("--seed", type=int, default=None,
+                   help="seed of every random stream (default: the plant configuration's sim.seed, 0)")
     g.add_argument("--seeds", type=int, default=None, metavar="K", help="fly seeds 0..K-1 and report mean ± sd")
     p.add_argument("--out", default="runs/paper", metavar="DIR", help="output folder (default runs/paper)")
     p.add_argument("--plant-config", metavar="FILE", help="plant TOML (defaults: the paper's Section 5)")
@@ -44,7 +45,9 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _controllers(name: str) -> list[str]:
+def _controllers(name: str | None, configured: str) -> list[str]:
+    if name is None:
+        return [configured]
     if name == "all":
         return list(CONTROLLER_NAMES)
     if name not in CONTROLLER_NAMES:
@@ -53,20 +56,21 @@ def _controllers(name: str) -> list[str]:
     return [name]
 
 
-def _seeds(args) -> list[int]:
+def _seeds(args, configured: int) -> list[int]:
     if args.seeds is not None:
         if args.seeds < 1:
             raise ConfigError(f"--seeds: must be >= 1 (got {args.seeds})")
         return list(range(args.seeds))
-    seed = 0 if args.seed is None else args.seed
+    seed = configured if args.seed is None else args.seed
     if seed < 0:
         raise ConfigError(f"sim.seed: must be >= 0 (got {seed})")
     return [seed]
 
 
-def _configs(args, controller: str, seed: int) -> tuple[PlantConfig, AutopilotConfig]:
-    plant = load_plant_config(args.plant_config, overrides={"sim": {"seed": seed}})
-    autopilot = load_autopilot_config(args.autopilot_config, overrides={"controller": {"name": controller}})
+def _configs(args, controller: str | None = None, seed: int | None = None) -> tuple[PlantConfig, AutopilotConfig]:
+    """Both configurations, flag > environment > file > default (gcs_tools.configs)."""
+    plant = plant_config(args.plant_config, overrides=flags(**{"sim.seed": seed}))
+    autopilot = autopilot_config(args.autopilot_config, overrides=flags(**{"controller.name": controller}))
     return plant, autopilot
 
 
@@ -101,8 +105,11 @@ def write_columns(path: Path, cols: dict[str, np.ndarray]) -> None:
 
 
 def run(args) -> int:
-    controllers = _controllers(args.controller)
-    seeds = _seeds(args)
+    controllers = _controllers(args.controller, "")
+    # a bad file or environment value is refused before anything flies (one the flags override is not used)
+    plant_cfg, ap_cfg = _configs(args, controllers[0] or None, args.seed)
+    controllers = _controllers(args.controller, ap_cfg.controller.name)
+    seeds = _seeds(args, plant_cfg.sim.seed)
     out = Path(args.out)
     console = Console()
     if not console.is_terminal:

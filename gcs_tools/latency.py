@@ -84,14 +84,16 @@ def format_report(report: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs_tools.configs import autopilot_config, flags, plant_config
     from gcs_tools.launch import fly_two_process
-    from sitl_plant.config import load_config as load_plant_config
 
     out = Path(args.out)
-    rate_hz = load_plant_config().sim.control_rate_hz
-    period_ms = 1e3 / (rate_hz * args.speed_factor)
-    art = fly_two_process(out, args.controller, args.seed, realtime=True, duration_s=args.duration,
-                          speed_factor=args.speed_factor, zenoh=args.zenoh, rt_priority=args.rt_priority)
+    # flag > environment > default, resolved (and a bad value refused) before anything starts
+    plant = plant_config(overrides=flags(**{"sim.seed": args.seed, "link.speed_factor": args.speed_factor}))
+    autopilot = autopilot_config(overrides=flags(**{"controller.name": args.controller}))
+    period_ms = 1e3 / (plant.sim.control_rate_hz * plant.link.speed_factor)
+    art = fly_two_process(out, autopilot.controller.name, plant.sim.seed, realtime=True, duration_s=args.duration,
+                          speed_factor=plant.link.speed_factor, zenoh=args.zenoh, rt_priority=args.rt_priority)
     report = latency_report(art.out_dir, period_ms)
     report["wall_time_s"] = art.wall_time_s
     report["zenoh"] = bool(args.zenoh)
@@ -117,9 +119,12 @@ def register(subparsers) -> None:
                               description=__doc__.splitlines()[0].split(" — ")[1])
     p.add_argument("--duration", type=float, default=60.0, metavar="S", help="simulated seconds (default 60)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (logs, latency.json, latency.png)")
-    p.add_argument("--controller", default="fxteso-asmc", help="controller to fly (default fxteso-asmc)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the plant's random streams (default 0)")
-    p.add_argument("--speed-factor", type=float, default=1.0, metavar="X", help="real-time speed factor (default 1)")
+    p.add_argument("--controller", default=None, metavar="NAME",
+                   help="controller to fly (default: AUTOPILOT_CONTROLLER__NAME or fxteso-asmc)")
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="seed of the plant's random streams (default: SITL_PLANT_SIM__SEED or 0)")
+    p.add_argument("--speed-factor", type=float, default=None, metavar="X",
+                   help="real-time speed factor (default: SITL_PLANT_LINK__SPEED_FACTOR or 1)")
     p.add_argument("--zenoh", action="store_true",
                    help="fly with the autopilot's Zenoh telemetry on (compare the loop's figures with and without)")
     p.add_argument("--rt-priority", type=rt_priority_arg, default=0, metavar="N",

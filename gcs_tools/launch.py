@@ -35,7 +35,12 @@ LOOPBACK = "127.0.0.1"
 
 
 class FlightError(RuntimeError):
-    """A two-process flight failed; the message carries the tail of both process logs."""
+    """A two-process flight failed. ``str()`` is one line naming the process and its error (the last line it
+    logged); :attr:`detail` holds the tails of the process logs for whoever wants more."""
+
+    def __init__(self, message: str, detail: str = "") -> None:
+        super().__init__(message)
+        self.detail = detail
 
 
 @dataclass
@@ -140,6 +145,24 @@ def _tail(path: Path, n: int = 15) -> str:
         return "(no log)"
 
 
+def last_error(path: Path, what: str) -> str:
+    """The last line a process logged, without its ``what: `` prefix (its error message, or a traceback's
+    exception line), and where the whole log is."""
+    lines = [ln.strip() for ln in _tail(path, 40).splitlines() if ln.strip()]
+    line = lines[-1] if lines else "no output"
+    for prefix in (f"{what}: error: ", f"{what}: "):
+        if line.startswith(prefix):
+            line = line[len(prefix):]
+            break
+    return f"{line} (log: {path})"
+
+
+def process_error(what: str, proc: subprocess.Popen, log_path: Path, when: str = "") -> FlightError:
+    """``FlightError("sitl-plant exited with status 2 before it was ready: <its last line> (log: …)")``."""
+    return FlightError(f"{what} exited with status {proc.returncode}{when}: {last_error(log_path, what)}",
+                       _tail(log_path))
+
+
 def spawn_logged(args: list[str], log_path: Path, cwd: Path | None = None, python: str = sys.executable,
                  env: Mapping[str, str] | None = None) -> subprocess.Popen:
     """``python *args`` in its own process group, stdout+stderr written to ``log_path``; ``env`` replaces
@@ -159,9 +182,9 @@ def wait_ready(proc: subprocess.Popen, log_path: Path, pattern: re.Pattern, what
         if match:
             return match
         if proc.poll() is not None:
-            raise FlightError(f"{what} exited with status {proc.returncode} before it was ready:\n{_tail(log_path)}")
+            raise process_error(what, proc, log_path, " before it was ready")
         time.sleep(0.01)
-    raise FlightError(f"{what} not ready after {timeout_s:g} s:\n{_tail(log_path)}")
+    raise FlightError(f"{what} not ready after {timeout_s:g} s: {last_error(log_path, what)}", _tail(log_path))
 
 
 def reserve_udp_port(host: str = LOOPBACK) -> int:
@@ -310,17 +333,24 @@ class TwoProcessFlight:
             try:
                 art.plant_returncode = self.plant.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
-                raise FlightError(f"the flight did not finish within {timeout_s:g} s:\n--- plant.log\n"
-                                  f"{_tail(art.plant_log)}\n--- autopilot.log\n{_tail(art.autopilot_log)}") from None
+                raise FlightError(f"the flight did not finish within {timeout_s:g} s (logs: {self.out_dir})",
+                                  self._tails()) from None
             art.wall_time_s = time.perf_counter() - self._t0
             art.autopilot_returncode = self.stop_autopilot()
         except BaseException:
             self.kill()
             raise
-        if art.plant_returncode != 0 or art.autopilot_returncode != 0:
-            raise FlightError(f"exit status plant {art.plant_returncode}, autopilot {art.autopilot_returncode}:\n"
-                              f"--- plant.log\n{_tail(art.plant_log)}\n--- autopilot.log\n{_tail(art.autopilot_log)}")
+        for what, proc, log in (("sitl-plant", self.plant, art.plant_log),
+                                ("autopilot", self.autopilot, art.autopilot_log)):
+            if proc.returncode != 0:
+                error = process_error(what, proc, log)
+                error.detail = self._tails()
+                raise error
         return art
+
+    def _tails(self) -> str:
+        art = self.artifacts
+        return f"--- plant.log\n{_tail(art.plant_log)}\n--- autopilot.log\n{_tail(art.autopilot_log)}"
 
     def stop_autopilot(self, timeout_s: float = 10.0) -> int | None:
         return terminate(self.autopilot, timeout_s)
@@ -350,8 +380,9 @@ def fly_two_process(out_dir: str | Path, controller: str = "fxteso-asmc", seed: 
     on 127.0.0.1 (0 = any free port); overrides are config trees written to TOML and passed with
     ``--config``; ``zenoh`` keeps the autopilot's Zenoh telemetry on, ``gcs`` its ground-station link;
     ``env`` replaces the processes' environment; ``rt_priority`` > 0 runs both tick loops at SCHED_FIFO
-    (``--rt-priority``; a warning line and normal priority where not permitted). Raises :class:`FlightError` (with log tails) if either
-    process fails or it times out.
+    (``--rt-priority``; a warning line and normal priority where not permitted). Raises :class:`FlightError`
+    (one line naming the process and its error; the log tails in ``detail``) if either process fails or it
+    times out.
     """
     with TwoProcessFlight(out_dir, controller, seed, lockstep=lockstep and not realtime, duration_s=duration_s,
                           realtime=realtime, speed_factor=speed_factor, plant_overrides=plant_overrides,
@@ -361,4 +392,5 @@ def fly_two_process(out_dir: str | Path, controller: str = "fxteso-asmc", seed: 
 
 
 __all__ = ["fly_two_process", "TwoProcessFlight", "FlightArtifacts", "FlightError", "toml_dumps", "spawn_logged",
+           "last_error", "process_error",
            "wait_ready", "kill_group", "terminate", "reserve_udp_port", "PLANT_READY", "AUTOPILOT_READY"]

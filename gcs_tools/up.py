@@ -4,9 +4,16 @@ The plant paces 100 Hz ticks on the wall clock (``--speed-factor`` like PX4_SIM_
 autopilot waits, disarmed, for a ground station: QGroundControl on this machine picks it up by itself (the
 autopilot sends to UDP 127.0.0.1:14550), MAVSDK connects with ``udpin://0.0.0.0:14540``, pymavlink/MAVProxy
 with ``udpin:0.0.0.0:14550`` or ``udpout:127.0.0.1:18570``; ``sitl mission run``, ``sitl takeoff`` … work
-against it. Runs until Ctrl-C (or ``--duration`` seconds), then stops both processes; if either exits on its
-own the other is stopped and the exit status is 1. Process output goes to ``plant.log`` / ``autopilot.log`` in
-``--log-dir`` (which also gets the flight logs) or in a temporary directory.
+against it. Runs until Ctrl-C (or ``--duration`` seconds), then stops both processes and prints a summary
+(flight time, deadline misses, failsafes, crashes); if either exits on its own the other is stopped and the
+exit status is 1.
+
+Wind: calm by default, as in PX4 SITL (no mean wind, no turbulence) — unless the plant configuration (file or
+``SITL_PLANT_WIND__*``) sets it; ``--wind-intensity severe`` is the paper's wind (mean −8, 10, 6 m/s NED and
+severe Von Kármán turbulence), ``light``/``moderate`` the same mean with milder turbulence.
+
+Logs (plant.csv, autopilot.csv, tlogs, summaries, process output) go to ``--log-dir`` and stay there; without
+it to a temporary folder that is deleted on stop unless ``--keep`` is given. Either way the folder is printed.
 """
 
 from __future__ import annotations
@@ -19,73 +26,114 @@ import tempfile
 import time
 from pathlib import Path
 
-from gcs_tools.launch import AUTOPILOT_READY, PLANT_READY, FlightError, spawn_logged, terminate, wait_ready
+from autopilot.config import AutopilotConfig
+from gcs_tools.configs import autopilot_config, flags, plant_config
+from gcs_tools.launch import (AUTOPILOT_READY, PLANT_READY, FlightError, process_error, spawn_logged, terminate,
+                              toml_dumps, wait_ready)
+from gcs_tools.session import format_session_summary, session_summary
+from sitl_common.config import to_dict
+from sitl_plant.config import PlantConfig
 
 GCS_LINE = "autopilot: GCS link: "
 ZENOH_LINE = "autopilot: Zenoh telemetry: "
 
 
-def plant_args(args, log_dir: Path | None) -> list[str]:
-    out = ["-m", "sitl_plant", "--realtime", "--speed-factor", repr(args.speed_factor), "--host", args.plant_host,
-           "--port", str(args.plant_port), "--seed", str(args.seed), "--restart-on-peer-change"]
-    if args.wind_intensity is not None:
-        out += ["--wind-intensity", args.wind_intensity]
-    if args.plant_config:
-        out += ["--config", args.plant_config]
-    if log_dir is not None:
-        out += ["--log-dir", str(log_dir)]
-    return out
+CALM = {"wind": {"intensity": "none", "mean_ned_mps": [0.0, 0.0, 0.0]}}  # sitl up's default: PX4 SITL's still air
+LOOPBACK_PLANT = {"link": {"listen_host": "127.0.0.1"}}  # the HIL port stays on this machine unless asked
 
 
-def autopilot_args(args, plant_port: int, log_dir: Path | None) -> list[str]:
-    out = ["-m", "autopilot", "--plant", f"127.0.0.1:{plant_port}", "--scenario", "none", "--seed", str(args.seed),
-           "--controller", args.controller, "--gcs-port", str(args.gcs_port)]
+def resolve(args) -> tuple[PlantConfig, AutopilotConfig]:
+    """Both configurations as the processes will see them: flag > environment > file > sitl up's defaults
+    (calm air, ./autopilot_params.json) > field defaults. A bad value is refused here, before anything starts."""
+    wind = args.wind_intensity
+    plant = plant_config(args.plant_config, defaults={**LOOPBACK_PLANT, **(CALM if wind in (None, "none") else {})},
+                         overrides=flags(**{"sim.seed": args.seed, "link.speed_factor": args.speed_factor,
+                                            "link.listen_host": args.plant_host, "link.listen_port": args.plant_port,
+                                            "wind.intensity": wind}))
+    autopilot = autopilot_config(args.autopilot_config, defaults={"gcs": {"param_file": "autopilot_params.json"}},
+                                 overrides=flags(**{"controller.name": args.controller,
+                                                    "gcs.listen_port": args.gcs_port, "gcs.outputs": args.gcs_output,
+                                                    "gcs.param_file": args.params}))
+    return plant, autopilot
+
+
+def plant_args(plant: PlantConfig, config_file: Path, log_dir: Path) -> list[str]:
+    link = plant.link
+    return ["-m", "sitl_plant", "--config", str(config_file), "--realtime", "--speed-factor", repr(link.speed_factor),
+            "--host", link.listen_host, "--port", str(link.listen_port), "--seed", str(plant.sim.seed),
+            "--restart-on-peer-change", "--log-dir", str(log_dir)]
+
+
+def autopilot_args(args, autopilot: AutopilotConfig, seed: int, plant_port: int, log_dir: Path) -> list[str]:
+    gcs = autopilot.gcs
+    out = ["-m", "autopilot", "--plant", f"127.0.0.1:{plant_port}", "--scenario", "none", "--seed", str(seed),
+           "--controller", autopilot.controller.name, "--gcs-port", str(gcs.listen_port), "--params", gcs.param_file,
+           "--log-dir", str(log_dir)]
     for o in args.gcs_output or ():
         out += ["--gcs-output", o]
-    out += ["--params", args.params]
     for endpoint in args.zenoh_connect or ():
         out += ["--zenoh-connect", endpoint]
     for endpoint in args.zenoh_listen or ():
         out += ["--zenoh-listen", endpoint]
     if args.autopilot_config:
-        out += ["--config", args.autopilot_config]
-    if log_dir is not None:
-        out += ["--log-dir", str(log_dir)]
+        out += ["--config", str(Path(args.autopilot_config).resolve())]
     return out
 
 
+def describe_wind(plant: PlantConfig) -> str:
+    w = plant.wind
+    mean = "no mean wind" if not any(w.mean_ned_mps) else "mean " + ", ".join(f"{v:g}" for v in w.mean_ned_mps) + \
+        " m/s NED"
+    turbulence = "no turbulence" if w.intensity == "none" else f"{w.intensity} turbulence"
+    calm = " (calm)" if w.intensity == "none" and not any(w.mean_ned_mps) else ""
+    return f"{mean}, {turbulence}{calm}"
+
+
 def run(args) -> int:
-    log_dir = Path(args.log_dir).resolve() if args.log_dir else None
-    run_dir = log_dir if log_dir is not None else Path(tempfile.mkdtemp(prefix="sitl-up-"))
+    plant_cfg, ap_cfg = resolve(args)
+    keep = args.log_dir is not None or args.keep
+    run_dir = Path(args.log_dir).resolve() if args.log_dir else Path(tempfile.mkdtemp(prefix="sitl-up-"))
     run_dir.mkdir(parents=True, exist_ok=True)
+    tree = to_dict(plant_cfg)
+    for section in ("link", "log"):  # the flags carry these
+        tree.pop(section)
+    config_file = run_dir / "plant_config.toml"
+    config_file.write_text(toml_dumps(tree))
     plant = autopilot = None
+    started = False
     stopping = []
     previous = {s: signal.signal(s, lambda *_: stopping.append(True)) for s in (signal.SIGINT, signal.SIGTERM)}
+    status = 0
     try:
-        plant = spawn_logged(plant_args(args, log_dir), run_dir / "plant.log")
+        plant = spawn_logged(plant_args(plant_cfg, config_file, run_dir), run_dir / "plant.log")
         m = wait_ready(plant, run_dir / "plant.log", PLANT_READY, "sitl-plant")
         plant_port = int(m.group(2))
-        autopilot = spawn_logged(autopilot_args(args, plant_port, log_dir), run_dir / "autopilot.log")
+        autopilot = spawn_logged(autopilot_args(args, ap_cfg, plant_cfg.sim.seed, plant_port, run_dir), run_dir / "autopilot.log")
         wait_ready(autopilot, run_dir / "autopilot.log", AUTOPILOT_READY, "autopilot")
+        started = True
         text = (run_dir / "autopilot.log").read_text(errors="replace")
         gcs = next((line[len(GCS_LINE):] for line in text.splitlines() if line.startswith(GCS_LINE)), "disabled")
         zenoh = next((line[len(ZENOH_LINE):] for line in text.splitlines() if line.startswith(ZENOH_LINE)), "off")
-        print(f"sitl up: plant on {args.plant_host}:{plant_port} (real time x{args.speed_factor:g}), "
+        print(f"sitl up: plant on {plant_cfg.link.listen_host}:{plant_port} (real time "
+              f"x{plant_cfg.link.speed_factor:g}; {describe_wind(plant_cfg)}), controller {ap_cfg.controller.name}, "
               f"autopilot GCS link {gcs}")
         print("  QGroundControl: just start it (it listens on UDP 14550)   MAVSDK: udpin://0.0.0.0:14540")
         print("  pymavlink / MAVProxy: udpin:0.0.0.0:14550   sitl mission run FILE, sitl takeoff, sitl land ...")
         print(f"  Zenoh: {zenoh}   sitl monitor")
-        print(f"  logs: {run_dir}   Ctrl-C stops both", flush=True)
+        print(f"  logs: {run_dir}" + ("" if keep else " (deleted on stop; --keep or --log-dir DIR keeps them)")
+              + ("   Ctrl-C stops both" if not args.duration else f"   stops after {args.duration:g} s"), flush=True)
         deadline = time.monotonic() + args.duration if args.duration else None
         while not stopping and (deadline is None or time.monotonic() < deadline):
             for name, proc, log in (("sitl-plant", plant, "plant.log"), ("autopilot", autopilot, "autopilot.log")):
                 if proc.poll() is not None:
-                    tail = "\n".join((run_dir / log).read_text(errors="replace").splitlines()[-10:])
-                    print(f"sitl up: error: {name} exited with status {proc.returncode}:\n{tail}", file=sys.stderr)
-                    return 1
+                    print(f"sitl up: error: {process_error(name, proc, run_dir / log)}", file=sys.stderr)
+                    status = 1
+                    break
+            if status:
+                break
             time.sleep(0.2)
         print("sitl up: stopping", flush=True)
-        return 0
+        return status
     except FlightError as exc:
         print(f"sitl up: error: {exc}", file=sys.stderr)
         return 1
@@ -94,23 +142,35 @@ def run(args) -> int:
         terminate(plant)
         for s, handler in previous.items():
             signal.signal(s, handler)
-        if log_dir is None and not args.keep:
+        if started:
+            for line in format_session_summary(session_summary(run_dir, plant_cfg.sim.control_rate_hz)):
+                print(f"  {line}")
+        if keep:
+            print(f"sitl up: logs kept in {run_dir}", flush=True)
+        else:
             shutil.rmtree(run_dir, ignore_errors=True)
 
 
 def register(sub) -> None:
     p = sub.add_parser("up", help="start plant (real time) and autopilot for a ground station",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--speed-factor", type=float, default=1.0, metavar="X", help="real-time speed factor (default 1)")
-    p.add_argument("--wind-intensity", choices=("none", "light", "moderate", "severe"),
-                   help="Von Karman turbulence preset of the plant (default: the plant's configuration)")
-    p.add_argument("--plant-host", default="127.0.0.1", help="the plant's HIL address (default 127.0.0.1)")
-    p.add_argument("--plant-port", type=int, default=4560, help="the plant's HIL port (default 4560, PX4's; 0 = any)")
-    p.add_argument("--gcs-port", type=int, default=18570, help="autopilot GCS link port (default 18570, PX4's)")
+    p.add_argument("--speed-factor", type=float, default=None, metavar="X",
+                   help="real-time speed factor (default: the plant configuration's link.speed_factor, 1)")
+    p.add_argument("--wind-intensity", choices=("none", "light", "moderate", "severe"), default=None,
+                   help="none: calm air (the default, unless the plant configuration sets the wind); light, "
+                        "moderate, severe: the configured mean wind (the paper's -8, 10, 6 m/s) and that "
+                        "Von Karman turbulence; severe is the paper's flight")
+    p.add_argument("--plant-host", default=None, metavar="HOST",
+                   help="the plant's HIL address (default 127.0.0.1)")
+    p.add_argument("--plant-port", type=int, default=None, metavar="N",
+                   help="the plant's HIL port (default 4560, PX4's; 0 = any)")
+    p.add_argument("--gcs-port", type=int, default=None, metavar="N",
+                   help="autopilot GCS link port (default 18570, PX4's)")
     p.add_argument("--gcs-output", metavar="HOST:PORT", action="append",
                    help="telemetry destinations (repeatable; default 127.0.0.1:14550 and 127.0.0.1:14540)")
-    p.add_argument("--controller", default="fxteso-asmc", help="controller (default fxteso-asmc)")
-    p.add_argument("--params", metavar="FILE", default="autopilot_params.json",
+    p.add_argument("--controller", default=None, metavar="NAME",
+                   help="controller (default: the autopilot configuration's controller.name, fxteso-asmc)")
+    p.add_argument("--params", metavar="FILE", default=None,
                    help="autopilot parameter file, saved on PARAM_SET and reloaded (default ./autopilot_params.json)")
     p.add_argument("--zenoh-connect", metavar="ENDPOINT", action="append",
                    help="join a zenoh router (default: the autopilot listens on tcp/127.0.0.1:7447 itself)")
@@ -118,9 +178,11 @@ def register(sub) -> None:
                    help="the autopilot's own zenoh endpoint (default tcp/127.0.0.1:7447)")
     p.add_argument("--plant-config", metavar="FILE", help="plant TOML configuration")
     p.add_argument("--autopilot-config", metavar="FILE", help="autopilot TOML configuration")
-    p.add_argument("--seed", type=int, default=0, help="seed of the plant's random streams (default 0)")
-    p.add_argument("--log-dir", metavar="DIR", help="flight logs and process output here (default: a temp dir)")
-    p.add_argument("--keep", action="store_true", help="keep the temporary directory of process output")
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="seed of the plant's random streams (default: the plant configuration's sim.seed, 0)")
+    p.add_argument("--log-dir", metavar="DIR", help="keep the flight logs and process output here "
+                                                    "(default: a temporary folder, deleted on stop)")
+    p.add_argument("--keep", action="store_true", help="keep the temporary log folder (its path is printed)")
     p.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S seconds (default: Ctrl-C)")
     p.set_defaults(func=run)
 

@@ -5,6 +5,11 @@
 The CSV has the header ``t,u,v,w`` (s, m/s; mean wind not included; u → north, v → east, w → down as in
 eq 23). A short table compares each component's σ (eqs 29-30, and what the rational filters of eqs 24-26
 produce) with the standard deviation measured on the record.
+
+The turbulence is the plant's: its ``wind`` section and ``sim.seed`` come from ``--config`` and the
+``SITL_PLANT_WIND__*`` / ``SITL_PLANT_SIM__SEED`` environment, which these flags override. Below
+``wind.min_altitude_m`` (10 ft = 3.048 m, the floor of MIL-HDBK-1797's low-altitude model) the scales of the
+floor are used, with a warning; ``--min-altitude`` moves the floor.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs_tools.configs import plant_config
 from sitl_common.config import ConfigError, from_dict
 from sitl_plant.config import KNOT_MPS, W20_PRESETS_KT, WindParams
 from sitl_plant.wind import VonKarmanTurbulence
@@ -25,15 +31,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `sitl wind` (values are checked in :func:`run`, so errors are one line naming the field)."""
     presets = ", ".join(f"{k} {v:g} kt" for k, v in W20_PRESETS_KT.items())
     parser.add_argument("--intensity", default=None, metavar="{light,moderate,severe}",
-                        help=f"turbulence intensity, W20 = {presets} (default severe)")
+                        help=f"turbulence intensity, W20 = {presets} (default: the plant's wind.intensity, severe)")
     parser.add_argument("--w20", default=None, metavar="KT", help="custom W20 wind speed at 20 ft, knots")
     parser.add_argument("--altitude", default="5", metavar="M", help="altitude above ground, m (default 5)")
+    parser.add_argument("--min-altitude", default=None, metavar="M",
+                        help="altitude floor of the scales, m (default: wind.min_altitude_m, 3.048 = 10 ft)")
     parser.add_argument("--airspeed", default="15", metavar="MPS", help="airspeed V of eq 31, m/s (default 15)")
     parser.add_argument("--duration", default="600", metavar="S", help="record length, s (default 600)")
     parser.add_argument("--rate", default="100", metavar="HZ", help="sample rate, Hz (default 100)")
-    parser.add_argument("--seed", default="0", metavar="N", help="random seed (default 0)")
-    parser.add_argument("--altitude-units", default="paper", metavar="{paper,handbook}",
+    parser.add_argument("--seed", default=None, metavar="N", help="random seed (default: the plant's sim.seed, 0)")
+    parser.add_argument("--altitude-units", default=None, metavar="{paper,handbook}",
                         help="paper: metres into eqs 27-30 (default); handbook: feet, as MIL-HDBK-1797")
+    parser.add_argument("--config", default=None, metavar="FILE",
+                        help="plant TOML configuration (its wind section and sim.seed)")
     parser.add_argument("--out", required=True, metavar="FILE.csv", help="CSV file to write")
 
 
@@ -56,28 +66,38 @@ def _number(name: str, text: str, *, minimum: float, strict: bool) -> float:
     return value
 
 
-def wind_params(intensity: str | None, w20_kt: str | None, altitude_units: str) -> WindParams:
-    """WindParams from the CLI options; ``--w20`` implies the custom intensity."""
-    data: dict = {"altitude_units": altitude_units}
+def wind_params(intensity: str | None, w20_kt: str | None, altitude_units: str | None,
+                min_altitude_m: str | None = None, config: str | None = None) -> WindParams:
+    """WindParams from the CLI options over the plant's configuration (file < environment < flags);
+    ``--w20`` implies the custom intensity."""
+    data: dict = {}
+    if altitude_units is not None:
+        data["altitude_units"] = altitude_units
+    if min_altitude_m is not None:
+        data["min_altitude_m"] = _number("min-altitude", min_altitude_m, minimum=0.0, strict=True)
     if w20_kt is not None:
         if intensity not in (None, "custom"):
             raise ConfigError(f"intensity: --w20 sets a custom W20; drop --intensity (got {intensity!r})")
         data.update(intensity="custom", w20_kt=_number("w20", w20_kt, minimum=0.0, strict=True))
-    else:
-        data["intensity"] = "severe" if intensity is None else intensity
-    return from_dict(WindParams, data)
+    elif intensity is not None:
+        data["intensity"] = intensity
+    from_dict(WindParams, data)  # the flags alone first: their errors name the option
+    return plant_config(config, overrides={"wind": data}).wind
 
 
 def run(args: argparse.Namespace) -> int:
-    params = wind_params(args.intensity, args.w20, args.altitude_units)
+    params = wind_params(args.intensity, args.w20, args.altitude_units, args.min_altitude, args.config)
     altitude = _number("altitude", args.altitude, minimum=0.0, strict=False)
     airspeed = _number("airspeed", args.airspeed, minimum=0.0, strict=False)
     duration = _number("duration", args.duration, minimum=0.0, strict=True)
     rate = _number("rate", args.rate, minimum=0.0, strict=True)
-    try:
-        seed = int(args.seed)
-    except ValueError:
-        raise ConfigError(f"seed: expected an integer (got {args.seed!r})") from None
+    if args.seed is None:
+        seed = plant_config(args.config).sim.seed
+    else:
+        try:
+            seed = int(args.seed)
+        except ValueError:
+            raise ConfigError(f"seed: expected an integer (got {args.seed!r})") from None
     if seed < 0:
         raise ConfigError(f"seed: must be >= 0 (got {seed})")
     n = int(round(duration * rate))
@@ -96,8 +116,16 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise ConfigError(f"out: cannot write {str(out)!r}: {exc.strerror or exc}") from None
 
+    if altitude < params.min_altitude_m:
+        print(f"sitl wind: warning: altitude {altitude:g} m is below the model's floor wind.min_altitude_m = "
+              f"{params.min_altitude_m:g} m (10 ft, MIL-HDBK-1797 low altitude); the scales of "
+              f"{params.min_altitude_m:g} m are used (--min-altitude M moves the floor)", file=sys.stderr)
+    if airspeed < params.min_airspeed_mps:
+        print(f"sitl wind: warning: airspeed {airspeed:g} m/s is below wind.min_airspeed_mps = "
+              f"{params.min_airspeed_mps:g} m/s (keeps L/V finite); {params.min_airspeed_mps:g} m/s is used",
+              file=sys.stderr)
     l_u, l_v, l_w, *sigma = turbulence.scales(altitude)
-    print(f"sitl wind: {params.intensity}, W20 {params.w20_mps / KNOT_MPS:g} kt, "
+    print(f"sitl wind: {params.intensity}, W20 {params.w20_mps / KNOT_MPS:g} kt, seed {seed}, "
           f"altitude {max(altitude, params.min_altitude_m):g} m ({params.altitude_units} units), "
           f"airspeed {max(airspeed, params.min_airspeed_mps):g} m/s, "
           f"{n} samples at {rate:g} Hz -> {out}")

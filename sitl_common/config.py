@@ -165,14 +165,29 @@ def _merge(base: dict, extra: Mapping[str, Any]) -> dict:
 
 def env_overrides(prefix: str, environ: Mapping[str, str] | None = None) -> dict:
     """Collect ``PREFIX_A__B=value`` variables into a nested dict ``{a: {b: value}}``."""
+    return _env_tree(prefix, environ)[0]
+
+
+def _env_tree(prefix: str, environ: Mapping[str, str] | None) -> tuple[dict, dict[str, str]]:
+    """(nested override dict, {dotted field: variable name}) of the ``PREFIX_*`` environment variables."""
     environ = os.environ if environ is None else environ
     tree: dict = {}
+    names: dict[str, str] = {}
     head = prefix.upper() + "_"
     for key, value in environ.items():
         if key.startswith(head) and key != head:
             parts = [p.lower() for p in key[len(head):].split("__")]
             _set_path(tree, parts, value)
-    return tree
+            names[".".join(parts)] = key
+    return tree, names
+
+
+def _leaves(tree: Mapping[str, Any], prefix: str = "") -> set[str]:
+    out: set[str] = set()
+    for key, value in tree.items():
+        dotted = f"{prefix}.{key}" if prefix else key
+        out |= _leaves(value, dotted) if isinstance(value, Mapping) else {dotted}
+    return out
 
 
 def load(
@@ -182,23 +197,43 @@ def load(
     env_prefix: str | None = None,
     environ: Mapping[str, str] | None = None,
     overrides: Mapping[str, Any] | None = None,
+    defaults: Mapping[str, Any] | None = None,
 ) -> T:
-    """Build ``cls`` from defaults < TOML file < environment < ``overrides``."""
-    data: dict = {}
+    """Build ``cls`` from field defaults < ``defaults`` < TOML file < environment < ``overrides``.
+
+    ``defaults`` are a command's own defaults (``sitl up`` flies in calm air); ``overrides`` its flags. An
+    invalid value taken from the environment is refused like a flag: the message names the field and the
+    variable (``controller.name: unknown controller … (got 'pid'; from AUTOPILOT_CONTROLLER__NAME)``).
+    """
+    data: dict = dict(defaults or {})
     if path is not None:
         p = Path(path)
         try:
             with p.open("rb") as fh:
-                data = tomllib.load(fh)
+                data = _merge(data, tomllib.load(fh))
         except FileNotFoundError:
             raise ConfigError(f"config file {p}: not found") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"config file {p}: {exc}") from None
+    names: dict[str, str] = {}
     if env_prefix:
-        data = _merge(data, env_overrides(env_prefix, environ))
+        env, names = _env_tree(env_prefix, environ)
+        data = _merge(data, env)
     if overrides:
         data = _merge(data, overrides)
-    return _build(cls, data, "")
+        for dotted in _leaves(overrides):
+            names.pop(dotted, None)  # a flag wins: that variable is not used
+    try:
+        return _build(cls, data, "")
+    except ConfigError as exc:
+        field_path = str(exc).split(":", 1)[0]
+        var = next((v for f, v in names.items() if field_path == f or field_path.startswith(f + "[")
+                    or field_path.startswith(f + ".")), None)
+        if var is None:
+            raise
+        message = str(exc)
+        message = message[:-1] + f"; from {var})" if message.endswith(")") else f"{message} (from {var})"
+        raise ConfigError(message) from None
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any]) -> T:

@@ -19,6 +19,7 @@ from sitl_common.config import ConfigError
 #: Modules that contribute subcommands, in help order.
 COMMAND_MODULES = (
     "gcs_tools.fly",
+    "gcs_tools.report",
     "gcs_tools.wind_cmd",
     "gcs_tools.latency",
     "gcs_tools.monitor",

@@ -140,9 +140,42 @@ def summarize(runs: list[dict]) -> dict:
     return {k: walk([r[k] for r in runs]) for k in keys}
 
 
-#: Table 1 of the paper (position RMSE per axis, m, and control norms), for side-by-side reports.
+def _table(rows: dict[str, tuple[float, float, float, float, float]]) -> dict[str, dict[str, float]]:
+    return {axis: dict(zip(METRIC_NAMES, values)) for axis, values in rows.items()}
+
+
+#: Table 1 of the paper, every value it prints: per controller, the MSE, RMSE, IAE, ISE, ITAE per axis of the
+#: position error (m), the disturbance-estimation error (m/s²) and the position-estimation error (m) — the
+#: last two only for the observer-based controllers — and the control norms (‖T‖, ‖τ‖). ``position_rmse`` and
+#: ``control_norms`` are the tuples earlier reports used.
 PAPER_TABLE1 = {
-    "fxteso-asmc": {"position_rmse": (0.0866, 0.1054, 0.2156), "control_norms": (1717.70, 395.9815)},
-    "neso-asmc": {"position_rmse": (0.2379, 0.5408, 0.3872), "control_norms": (1721.80, 1041.7)},
-    "asmc-nodc": {"position_rmse": (0.2032, 0.2315, 0.3028), "control_norms": (1716.80, 785.2556)},
+    "fxteso-asmc": {
+        "position": _table({"x": (0.0075, 0.0866, 4.1990, 0.4472, 104.3), "y": (0.0111, 0.1054, 3.5910, 0.6640, 77.02),
+                            "z": (0.0465, 0.2156, 3.1020, 2.7910, 34.13)}),
+        "disturbance_estimation": _table({"x": (0.0469, 0.2166, 9.9390, 2.8160, 302.7),
+                                          "y": (0.0875, 0.2958, 13.51, 5.25, 377.2),
+                                          "z": (0.4698, 0.6854, 29.25, 28.19, 729.3)}),
+        "position_estimation": _table({"x": (1.41e-6, 1.19e-3, 0.0569, 8.50e-5, 1.7110),
+                                       "y": (1.43e-6, 1.19e-3, 0.0572, 8.62e-5, 1.7180),
+                                       "z": (5.43e-6, 2.33e-3, 0.0655, 3.26e-4, 1.799)}),
+        "control_norms": (1717.70, 395.9815),
+    },
+    "neso-asmc": {
+        "position": _table({"x": (0.0566, 0.2379, 6.0870, 3.3990, 114.7), "y": (0.2925, 0.5408, 11.65, 17.55, 117.30),
+                            "z": (0.1499, 0.3872, 6.0870, 8.9940, 39.97)}),
+        "disturbance_estimation": _table({"x": (0.0586, 0.2421, 11.00, 3.5190, 305.2),
+                                          "y": (0.1059, 0.3254, 14.34, 6.3550, 364.6),
+                                          "z": (1.0988, 1.0482, 33.37, 65.94, 699.5)}),
+        "position_estimation": _table({"x": (1.38e-6, 1.17e-3, 0.0562, 8.30e-5, 1.6484),
+                                       "y": (1.40e-6, 1.18e-3, 0.0565, 8.43e-5, 1.69),
+                                       "z": (6.95e-6, 2.63e-3, 0.0697, 4.17e-4, 1.768)}),
+        "control_norms": (1721.80, 1041.7),
+    },
+    "asmc-nodc": {  # "FxtESO-ASMC w/o DC"
+        "position": _table({"x": (0.0413, 0.2032, 9.186, 2.481, 234.9), "y": (0.0536, 0.2315, 8.7970, 3.214, 153.8),
+                            "z": (0.0917, 0.3028, 8.0420, 5.50, 77.95)}),
+        "control_norms": (1716.80, 785.2556),
+    },
 }
+for _row in PAPER_TABLE1.values():
+    _row["position_rmse"] = tuple(_row["position"][a]["rmse"] for a in AXES)

@@ -1,98 +1,806 @@
-"""PNG plots in the spirit of the paper's Figures 5, 6, 8 and 9, from one or several flight records."""
+"""The figures of a flight for a control engineer: the paper's Figures 3 and 5–9, and what they leave out.
+
+Input: one or several :class:`~gcs_tools.metrics.FlightRecord` (``{label: record}``; several labels overlay
+controllers flown on the same seed) and a :class:`PlotMeta` (seed and notes for the titles).
+
+===================== ================ ==============================================================
+file                  paper            draws
+===================== ================ ==============================================================
+top_view.png          Fig. 5a, 8a      north–east path vs reference, start/end marked, legend beside it
+trajectory_3d.png     —                3-D path (east, north, altitude) vs reference
+position_tracking.png Fig. 5b–d, 8b–d  x, y, altitude vs reference; right: a zoomed 4 s steady-state window
+tracking_error.png    Table 1          position error per axis in cm, RMSE of the run and after 10 s
+attitude.png          Fig. 6a–b, 8e–f, roll, pitch, yaw (unwrapped on every trace) vs desired, degrees, and the
+                      9a               attitude errors; right: a zoomed 4 s window with the estimate ẑ1
+controls.png          Fig. 6d, 9c–d    thrust and torques: every tick (light) + 0.5 s mean and rms; right: 5 s
+adaptive_gains.png    Fig. 6c, 9b      adaptive gains K1 (ζ1 for NESO-ASMC) of all six channels, with units
+disturbance.png       Fig. 7           true total disturbance ξ3 vs its estimate ẑ3 per axis; right: the error
+position_estimate.png Table 1, Fig. 4  estimate − truth per axis in mm, beside the sensor noise
+wind.png              Fig. 3           wind at the vehicle per axis, mean (and configured mean) shown
+rmse_by_seed.png      Table 1          multi-seed runs: position RMSE per axis and controller over the seeds
+===================== ================ ==============================================================
+
+Every figure is a pure function ``records, meta -> FigureSpec`` (panels of series, labels, limits, notes: numpy
+only). :class:`Canvas` turns a spec into a matplotlib figure and can take the next spec of the same layout
+without being rebuilt, so a worker process builds and draws every figure once on placeholder data while the
+flight flies (:class:`PlotWorkers`), and afterwards only sets the data and renders. Long series are drawn as a
+min/max envelope per pixel column (:func:`envelope`); layouts are fixed (no tight_layout pass).
+"""
 
 from __future__ import annotations
 
+import math
+import multiprocessing
+import os
+import sys
+import traceback
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Callable, Sequence
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from gcs_tools.metrics import AXES, PAPER_TABLE1, FlightRecord
 
-from gcs_tools.metrics import FlightRecord  # noqa: E402
+COLORS = {"fxteso-asmc": "tab:blue", "neso-asmc": "tab:orange", "asmc-nodc": "tab:green"}
+OTHER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
+REF = {"color": "k", "lw": 1.0, "ls": "--"}
+DPI = 100
+MAX_POINTS = 3000  # per line: longer series are drawn as a min/max envelope of half as many columns
+ZOOM_S = 4.0  # steady-state zoom window of the position and attitude figures
+ZOOM_CONTROLS_S = 5.0
+STEADY_AFTER_S = 10.0  # after the take-off climb and the start of the circle (eq 78: t = 5 s, 10 s)
+SMOOTH_S = 0.5
+AXIS_NAMES = ("north x", "east y", "altitude −z")
+NICE_STEPS = (1, 2, 2.5, 5, 10)
 
-STYLES = ("-", "--", ":", "-.")
+
+@dataclass(frozen=True)
+class PlotMeta:
+    """What the titles say: the ``seed`` drawn, the ``seeds`` flown when several were, a ``note`` (the flight's
+    mode or log folder) and the configured mean wind, if known."""
+
+    seed: int | None = None
+    seeds: tuple[int, ...] = ()
+    note: str = ""
+    mean_wind_ned_mps: tuple[float, float, float] | None = None
+
+    def who(self, labels: Sequence[str]) -> str:
+        text = " vs ".join(labels)
+        if self.seed is not None:
+            text += f", seed {self.seed}"
+            if len(self.seeds) > 1:
+                text += f" (drawn; seeds {self.seeds[0]}–{self.seeds[-1]} flown)"
+        return text
 
 
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+# ----------------------------------------------------------------------------------------------- specs
+@dataclass
+class Series:
+    """One line: data, matplotlib style, legend text (None: not in the legend)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    style: dict
+    label: str | None = None
+    z: np.ndarray | None = None  # 3-D panels
 
 
-def plot_flights(records: dict[str, FlightRecord], out_dir: str | Path) -> list[Path]:
-    """Write the figure set for ``{label: record}`` (one label for a single flight) into ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+@dataclass
+class Panel:
+    series: list[Series]
+    ylabel: str = ""
+    xlabel: str = ""
+    zlabel: str = ""
+    title: str = ""
+    spans: tuple[tuple[float, float], ...] = ()  # shaded x intervals
+    legend: str | None = "upper right"  # a matplotlib loc, "outside" (right of the axes) or None
+    ncol: int = 1
+    ylim: tuple[float, float] | None = None
+    note: str = ""  # small text at the bottom left (what is off scale)
+    equal: bool = False
+    xticks: tuple[tuple[float, ...], tuple[str, ...]] | None = None
+
+
+@dataclass
+class FigureSpec:
+    name: str
+    title: str
+    paper: str
+    size: tuple[float, float]
+    grid: tuple[int, int]
+    panels: list[Panel]  # row-major
+    width_ratios: tuple[float, ...] | None = None
+    sharex: bool = False  # all panels of a column share t (tick labels only on the bottom row)
+    projection: str | None = None  # "3d": one 3-D panel
+    adjust: dict = field(default_factory=dict)  # subplots_adjust
+    subtitle: str = ""  # under the title, small: the flight's mode or log folder (PlotMeta.note)
+
+    def layout_key(self) -> tuple:
+        return (self.name, self.grid, self.projection, tuple(
+            (len(p.series), tuple(s.label is not None for s in p.series), len(p.spans), p.legend, p.ncol)
+            for p in self.panels))
+
+
+# --------------------------------------------------------------------------------------------- helpers
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) reduced to at most ``max_points`` samples keeping every column's min and max (a noise band looks
+    exactly as wide as it is); shorter series are returned as they are. NaNs propagate to their column."""
+    n = len(t)
+    if n <= max_points:
+        return t, y
+    cols = max_points // 2
+    starts = np.linspace(0, n, cols + 1).astype(int)[:-1]
+    lo = np.minimum.reduceat(y, starts)
+    hi = np.maximum.reduceat(y, starts)
+    return np.repeat(t[starts], 2), np.column_stack([lo, hi]).ravel()
+
+
+def moving_mean(y: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving average over ``n`` samples (at the edges: over the samples there are)."""
+    if n <= 1 or len(y) < n:
+        return y
+    kernel = np.ones(n)
+    return np.convolve(y, kernel, "same") / np.convolve(np.ones_like(y), kernel, "same")
+
+
+def unwrap_yaw(euler: np.ndarray) -> np.ndarray:
+    """Euler angles with yaw unwrapped (continuous, as ψ_d of eq 78 is); NaNs stay in place."""
+    out = np.array(euler, dtype=float, copy=True)
+    yaw = out[:, 2]
+    ok = np.isfinite(yaw)
+    if ok.any():
+        yaw[ok] = np.unwrap(yaw[ok])
+    return out
+
+
+def wrap_deg(a: np.ndarray) -> np.ndarray:
+    return (np.asarray(a) + 180.0) % 360.0 - 180.0
+
+
+def rms(y: np.ndarray) -> float:
+    y = np.asarray(y, dtype=float)
+    y = y[np.isfinite(y)]
+    return math.sqrt(float(np.mean(y * y))) if y.size else math.nan
+
+
+def robust_ylim(t: np.ndarray, ys: Sequence[np.ndarray], after_s: float | None = None, q: float = 0.0,
+                unit: str = "") -> tuple[tuple[float, float] | None, str]:
+    """Y limits that show the body of the data when a few samples would squash it: the range after
+    ``after_s`` (and between the ``q`` and 100 − ``q`` percentiles), unless the whole range is at most 1.5× as
+    wide. Returns (limits or None for autoscale, a note naming what is off scale)."""
+    t = np.asarray(t)
+    keep = np.ones(len(t), bool) if after_s is None else t >= t[0] + after_s
+    body = np.concatenate([np.asarray(y)[keep] for y in ys])
+    full = np.concatenate([np.asarray(y) for y in ys])
+    body, full = body[np.isfinite(body)], full[np.isfinite(full)]
+    if body.size < 2 or full.size < 2:
+        return None, ""
+    lo, hi = (np.percentile(body, (q, 100.0 - q)) if q else (body.min(), body.max()))
+    span = max(hi - lo, 1e-12)
+    if full.max() - full.min() <= 1.5 * span:
+        return None, ""
+    pad = 0.08 * span
+    lo, hi = float(lo - pad), float(hi + pad)
+    out = []
+    for word, pick in (("min", np.nanargmin), ("max", np.nanargmax)):
+        per_series = [(float(np.asarray(y)[pick(y)]), float(t[pick(y)])) for y in ys if np.isfinite(y).any()]
+        value, when = (min if word == "min" else max)(per_series)
+        if value < lo or value > hi:
+            out.append(f"{word} {value:.3g}{unit} at {when:.1f} s")
+    return (lo, hi), "off scale: " + ", ".join(out)
+
+
+def _window(t: np.ndarray, length_s: float) -> tuple[float, float]:
+    """A steady-state zoom window ``length_s`` long, from two thirds of the flight."""
+    t0, t1 = float(t[0]), float(t[-1])
+    start = max(t0, min(t0 + (t1 - t0) * 2.0 / 3.0, t1 - length_s))
+    return start, min(t1, start + length_s)
+
+
+def _in(t: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    return (t >= lo) & (t <= hi)
+
+
+def _rate_hz(t: np.ndarray) -> float:
+    return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 100.0
+
+
+def color(label: str, i: int) -> str:
+    return COLORS.get(label, OTHER_COLORS[i % len(OTHER_COLORS)])
+
+
+def _line(x, y, label=None, **style) -> Series:
+    return Series(np.asarray(x, float), np.asarray(y, float), style, label)
+
+
+def _items(records: dict[str, FlightRecord]):
+    return [(label, rec, color(label, i)) for i, (label, rec) in enumerate(records.items())]
+
+
+def _title(what: str, records: dict, meta: PlotMeta) -> str:
+    return f"{what} — {meta.who(list(records))}"
+
+
+# --------------------------------------------------------------------------------------------- figures
+def top_view(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
     first = next(iter(records.values()))
-    paths: list[Path] = []
+    series = [_line(first.position_ref[:, 1], first.position_ref[:, 0], "reference (eq 78)", **REF)]
+    for label, rec, c in _items(records):
+        p = rec.position_true
+        series.append(_line(p[:, 1], p[:, 0], label, color=c, lw=1.1))
+        series.append(_line(p[:1, 1], p[:1, 0], None, color=c, marker="o", ms=6, ls="none", zorder=5))
+        series.append(_line(p[-1:, 1], p[-1:, 0], None, color=c, marker="s", ms=6, ls="none", zorder=5))
+    series.append(_line([], [], "start", color="k", marker="o", ms=6, ls="none"))
+    series.append(_line([], [], "end", color="k", marker="s", ms=6, ls="none"))
+    panel = Panel(series, ylabel="north x [m]", xlabel="east y [m]", legend="outside", equal=True)
+    return FigureSpec("top_view", _title("Top view", records, meta), "paper Fig. 5a, 8a", (8.5, 6.0), (1, 1),
+                      [panel], adjust={"left": 0.09, "right": 0.72, "bottom": 0.1, "top": 0.92})
 
-    # Fig 5a / 8a: top view (north up, east right).
-    fig, ax = plt.subplots(figsize=(6, 6))
-    ax.plot(first.position_ref[:, 1], first.position_ref[:, 0], "k", lw=1.2, label="reference")
-    for (label, rec), ls in zip(records.items(), STYLES):
-        ax.plot(rec.position_true[:, 1], rec.position_true[:, 0], ls, lw=1, label=label)
-    ax.set_xlabel("east y [m]"); ax.set_ylabel("north x [m]"); ax.set_title("Top view")
-    ax.axis("equal"); ax.grid(True); ax.legend()
-    paths.append(_save(fig, out / "top_view.png"))
 
-    # Fig 5b-d / 8b-d: x, y, z tracking (z shown as altitude -z).
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    for i, (ax, name) in enumerate(zip(axes, ("north x [m]", "east y [m]", "altitude -z [m]"))):
+def trajectory_3d(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    first = next(iter(records.values()))
+    r = first.position_ref
+    series = [Series(r[:, 1], r[:, 0], REF, "reference (eq 78)", z=-r[:, 2])]
+    for label, rec, c in _items(records):
+        p = rec.position_true
+        series.append(Series(p[:, 1], p[:, 0], {"color": c, "lw": 1.1}, label, z=-p[:, 2]))
+    panel = Panel(series, ylabel="north x [m]", xlabel="east y [m]", zlabel="altitude −z [m]", legend="upper left")
+    return FigureSpec("trajectory_3d", _title("Trajectory in 3-D", records, meta), "", (8.0, 6.5), (1, 1), [panel],
+                      projection="3d", adjust={"left": 0.0, "right": 0.96, "bottom": 0.03, "top": 0.95})
+
+
+def position_tracking(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    first = next(iter(records.values()))
+    lo, hi = _window(first.t_s, ZOOM_S)
+    zoom = _in(first.t_s, lo, hi)
+    panels = []
+    for i in range(3):
         sign = -1.0 if i == 2 else 1.0
-        ax.plot(first.t_s, sign * first.position_ref[:, i], "k", lw=1.2, label="reference")
-        for (label, rec), ls in zip(records.items(), STYLES):
-            ax.plot(rec.t_s, sign * rec.position_true[:, i], ls, lw=1, label=label)
-        ax.set_ylabel(name); ax.grid(True)
-    axes[0].legend(); axes[-1].set_xlabel("t [s]"); axes[0].set_title("Position tracking")
-    paths.append(_save(fig, out / "position_tracking.png"))
+        full = [_line(first.t_s, sign * first.position_ref[:, i], "reference", **REF)]
+        part = [_line(first.t_s[zoom], sign * first.position_ref[zoom, i], None, **REF)]
+        for label, rec, c in _items(records):
+            z = _in(rec.t_s, lo, hi)
+            full.append(_line(rec.t_s, sign * rec.position_true[:, i], label, color=c, lw=1.0))
+            part.append(_line(rec.t_s[z], sign * rec.position_true[z, i], None, color=c, lw=1.3))
+        panels.append(Panel(full, ylabel=f"{AXIS_NAMES[i]} [m]", spans=((lo, hi),),
+                            legend="upper right" if i == 0 else None, xlabel="t [s]" if i == 2 else ""))
+        panels.append(Panel(part, legend=None, title=f"zoom {lo:.0f}–{hi:.0f} s (shaded)" if i == 0 else "",
+                            xlabel="t [s]" if i == 2 else ""))
+    return FigureSpec("position_tracking", _title("Position tracking", records, meta), "paper Fig. 5b–d, 8b–d",
+                      (11.0, 8.0), (3, 2), panels, width_ratios=(2.2, 1.0),
+                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.07, "top": 0.93, "hspace": 0.25,
+                              "wspace": 0.16})
 
-    # Fig 6a-b / 8e-f: attitude vs desired.
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    for i, (ax, name) in enumerate(zip(axes, ("roll [rad]", "pitch [rad]", "yaw [rad]"))):
-        for (label, rec), ls in zip(records.items(), STYLES):
-            ax.plot(rec.t_s, rec.euler_true[:, i], ls, lw=1, label=f"{label}")
-            ax.plot(rec.t_s, rec.euler_ref[:, i], ls, lw=0.8, alpha=0.6, label=f"{label} desired")
-        ax.set_ylabel(name); ax.grid(True)
-    axes[0].legend(fontsize=7, ncol=2); axes[-1].set_xlabel("t [s]"); axes[0].set_title("Attitude")
-    paths.append(_save(fig, out / "attitude.png"))
 
-    # Fig 6c / 9b: adaptive gains K1 of the position subsystem.
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    for i, (ax, name) in enumerate(zip(axes, ("K1x", "K1y", "K1z"))):
-        for (label, rec), ls in zip(records.items(), STYLES):
-            ax.plot(rec.t_s, rec.gain_k1[:, i], ls, lw=1, label=label)
-        ax.set_ylabel(name); ax.grid(True)
-    axes[0].legend(); axes[-1].set_xlabel("t [s]"); axes[0].set_title("Adaptive gains (eq 47)")
-    paths.append(_save(fig, out / "adaptive_gains.png"))
+def tracking_error(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    first = next(iter(records.values()))
+    lo, hi = _window(first.t_s, ZOOM_S)
+    panels = []
+    for i in range(3):
+        sign = -1.0 if i == 2 else 1.0
+        series, values = [], []
+        for label, rec, c in _items(records):
+            e_cm = 100.0 * sign * (rec.position_true[:, i] - rec.position_ref[:, i])
+            steady = rec.t_s >= rec.t_s[0] + STEADY_AFTER_S
+            text = f"{label}: RMSE {rms(e_cm):.1f} cm"
+            if steady.any():
+                text += f", after {STEADY_AFTER_S:g} s {rms(e_cm[steady]):.1f} cm"
+            series.append(_line(rec.t_s, e_cm, text, color=c, lw=0.9))
+            values.append(e_cm)
+        series.append(_line(first.t_s[[0, -1]], [0.0, 0.0], None, color="k", lw=0.6))
+        ylim, note = robust_ylim(first.t_s, values, after_s=5.0, unit=" cm")
+        panels.append(Panel(series, ylabel=f"{AXIS_NAMES[i]} error [cm]", spans=((lo, hi),), ylim=ylim, note=note,
+                            xlabel="t [s]    error = flown − reference; shaded: the zoom of position_tracking.png"
+                            if i == 2 else ""))
+    return FigureSpec("tracking_error", _title("Position tracking error", records, meta), "Table 1: position",
+                      (10.0, 7.5), (3, 1), panels, sharex=True,
+                      adjust={"left": 0.09, "right": 0.98, "bottom": 0.08, "top": 0.93, "hspace": 0.12})
 
-    # Fig 6d / 9c-d: thrust and torques.
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
-    for (label, rec), ls in zip(records.items(), STYLES):
-        axes[0].plot(rec.t_s, rec.thrust_n, ls, lw=1, label=label)
-        for j in range(3):
-            axes[j + 1].plot(rec.t_s, rec.torque_nm[:, j], ls, lw=0.8, label=label)
-    for ax, name in zip(axes, ("thrust T [N]", "τφ [N m]", "τθ [N m]", "τψ [N m]")):
-        ax.set_ylabel(name); ax.grid(True)
-    axes[0].legend(); axes[-1].set_xlabel("t [s]"); axes[0].set_title("Control inputs")
-    paths.append(_save(fig, out / "controls.png"))
 
-    # Fig 7: disturbance-estimation error.
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    for i, (ax, name) in enumerate(zip(axes, ("ξ̃3x [m/s²]", "ξ̃3y [m/s²]", "ξ̃3z [m/s²]"))):
-        for (label, rec), ls in zip(records.items(), STYLES):
-            ax.plot(rec.t_s, rec.disturbance_true[:, i] - rec.disturbance_est[:, i], ls, lw=0.8, label=label)
-        ax.set_ylabel(name); ax.grid(True)
-    axes[0].legend(); axes[-1].set_xlabel("t [s]"); axes[0].set_title("Disturbance-estimation error")
-    paths.append(_save(fig, out / "disturbance_error.png"))
+def attitude(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    """One flight: true, desired (and, zoomed, the estimate ẑ1) per angle, and the three attitude errors.
+    Several: the true angles per controller (desired only in the zoom) and each one's tilt error."""
+    first = next(iter(records.values()))
+    lo, hi = _window(first.t_s, ZOOM_S)
+    single = len(records) == 1
+    names = ("roll φ [°]", "pitch θ [°]", "yaw ψ, unwrapped [°]")
+    full: list[list[Series]] = [[] for _ in range(4)]
+    part: list[list[Series]] = [[] for _ in range(4)]
+    for label, rec, c in _items(records):
+        true, ref = np.degrees(unwrap_yaw(rec.euler_true)), np.degrees(unwrap_yaw(rec.euler_ref))
+        est = np.degrees(unwrap_yaw(rec.euler_est))
+        err = wrap_deg(true - ref)
+        z = _in(rec.t_s, lo, hi)
+        for i in range(3):
+            if single:
+                full[i].append(_line(rec.t_s, ref[:, i], "desired", color="k", lw=0.8, ls="--"))
+            full[i].append(_line(rec.t_s, true[:, i], "true" if single else label, color=c, lw=0.9))
+            part[i].append(_line(rec.t_s[z], ref[z, i], "desired" if single else None, color="k" if single else c,
+                                 lw=1.0, ls="--"))
+            part[i].append(_line(rec.t_s[z], true[z, i], "true" if single else None, color=c, lw=1.2))
+            if single:
+                part[i].append(_line(rec.t_s[z], est[z, i], "estimate ẑ1", color="tab:red", lw=1.0, ls=":"))
+        if single:
+            for i, (name, ci) in enumerate((("φ − φd", "tab:blue"), ("θ − θd", "tab:orange"), ("ψ − ψd", "tab:green"))):
+                full[3].append(_line(rec.t_s, err[:, i], f"{name}: rms {rms(err[:, i]):.2f}°", color=ci, lw=0.7))
+                part[3].append(_line(rec.t_s[z], err[z, i], None, color=ci, lw=1.0))
+        else:
+            tilt = np.hypot(err[:, 0], err[:, 1])
+            full[3].append(_line(rec.t_s, tilt, f"{label}: rms {rms(tilt):.2f}°", color=c, lw=0.7))
+            part[3].append(_line(rec.t_s[z], tilt[z], None, color=c, lw=1.0))
+    error_name = "attitude error [°]" if single else "tilt error |(φ−φd, θ−θd)| [°]"
+    ylim, note = robust_ylim(first.t_s, [s.y for s in full[3]], q=0.1, unit="°")
+    panels = []
+    for i in range(4):
+        panels.append(Panel(full[i], ylabel=names[i] if i < 3 else error_name, spans=((lo, hi),),
+                            legend="upper left" if i in (0, 3) else None, ncol=3, ylim=ylim if i == 3 else None,
+                            note=note if i == 3 else "", xlabel="t [s]" if i == 3 else ""))
+        panels.append(Panel(part[i], legend="upper left" if i == 0 and single else None, ncol=3,
+                            title=f"zoom {lo:.0f}–{hi:.0f} s" + ("" if single else ", dashed: desired")
+                            if i == 0 else "", ylim=ylim if i == 3 else None, xlabel="t [s]" if i == 3 else ""))
+    return FigureSpec("attitude", _title("Attitude", records, meta), "paper Fig. 6a–b, 8e–f, 9a", (12.0, 9.5),
+                      (4, 2), panels, width_ratios=(2.2, 1.0),
+                      adjust={"left": 0.07, "right": 0.98, "bottom": 0.06, "top": 0.93, "hspace": 0.22,
+                              "wspace": 0.14})
 
-    # Fig 3: the wind the vehicle flew through.
-    fig, ax = plt.subplots(figsize=(9, 4))
+
+def controls(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    first = next(iter(records.values()))
+    lo, hi = _window(first.t_s, ZOOM_CONTROLS_S)
+    names = ("thrust T [N]", "roll torque τφ [N m]", "pitch torque τθ [N m]", "yaw torque τψ [N m]")
+    full: list[list[Series]] = [[] for _ in range(4)]
+    part: list[list[Series]] = [[] for _ in range(4)]
+    raw: list[list[np.ndarray]] = [[] for _ in range(4)]
+    for label, rec, c in _items(records):
+        signals = np.column_stack([rec.thrust_n, rec.torque_nm])
+        n_smooth = max(1, int(round(SMOOTH_S * _rate_hz(rec.t_s))))
+        z = _in(rec.t_s, lo, hi)
+        for i in range(4):
+            y = signals[:, i]
+            full[i].append(_line(rec.t_s, y, None, color=c, lw=0.5, alpha=0.35))
+            full[i].append(_line(rec.t_s, moving_mean(y, n_smooth), f"{label}: rms {rms(y):.3g}", color=c, lw=1.3))
+            part[i].append(_line(rec.t_s[z], y[z], None, color=c, lw=0.8))
+            raw[i].append(y)
+    panels = []
+    for i in range(4):
+        ylim, note = robust_ylim(first.t_s, raw[i], q=0.05, unit=" N" if i == 0 else " N m")
+        panels.append(Panel(full[i], ylabel=names[i], spans=((lo, hi),), ylim=ylim, note=note,
+                            title="light: every 10 ms tick; dark: 0.5 s moving mean" if i == 0 else "",
+                            xlabel="t [s]" if i == 3 else ""))
+        panels.append(Panel(part[i], legend=None, title=f"zoom {lo:.0f}–{hi:.0f} s, every tick" if i == 0 else "",
+                            xlabel="t [s]" if i == 3 else ""))
+    return FigureSpec("controls", _title("Control inputs", records, meta), "paper Fig. 6d, 9c–d", (12.0, 9.0), (4, 2),
+                      panels, width_ratios=(2.2, 1.0),
+                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.06, "top": 0.93, "hspace": 0.25,
+                              "wspace": 0.16})
+
+
+def adaptive_gains(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    chans = (("x", "y", "z"), ("φ", "θ", "ψ"))
+    units = ("m^½ s^-3/2", "rad^½ s^-3/2")
+    panels = []
+    for i in range(3):
+        for col in range(2):
+            series = [_line(rec.t_s, rec.gain_k1[:, 3 * col + i], label if i == 0 and col == 0 else None, color=c,
+                            lw=1.0) for label, rec, c in _items(records)]
+            title = ("position subsystem, eqs 46–47", "attitude subsystem, eqs 46–47")[col] if i == 0 else ""
+            panels.append(Panel(series, ylabel=f"K1 {chans[col][i]} [{units[col]}]", title=title,
+                                legend="upper right" if i == 0 and col == 0 else None,
+                                xlabel="t [s]" if i == 2 else ""))
+    return FigureSpec("adaptive_gains", _title("Adaptive gains K1 (ζ1 of eq 84 for NESO-ASMC)", records, meta),
+                      "paper Fig. 6c, 9b", (12.0, 7.5), (3, 2), panels, sharex=True,
+                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.08, "top": 0.92, "hspace": 0.12,
+                              "wspace": 0.25})
+
+
+def disturbance(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    first = next(iter(records.values()))
+    panels = []
+    for i, axis in enumerate(AXES):
+        left, right = [], []
+        for label, rec, c in _items(records):
+            left.append(_line(rec.t_s, rec.disturbance_est[:, i], f"{label}: estimate ẑ3", color=c, lw=1.0))
+            err = rec.disturbance_true[:, i] - rec.disturbance_est[:, i]
+            right.append(_line(rec.t_s, err, f"{label}: RMSE {rms(err):.3f} m/s²", color=c, lw=0.7))
+        left.append(_line(first.t_s, first.disturbance_true[:, i], "true ξ3", color="k", lw=0.5, alpha=0.6))
+        panels.append(Panel(left, ylabel=f"ξ3 {axis} [m/s²]", legend="upper right" if i == 0 else None, ncol=2,
+                            title="total disturbance (wind drag + mass error) and its estimate" if i == 0 else "",
+                            xlabel="t [s]" if i == 2 else ""))
+        panels.append(Panel(right, ylabel=f"error ξ3 − ẑ3, {axis} [m/s²]",
+                            title="estimation error (Table 1: disturbance estimation)" if i == 0 else "",
+                            xlabel="t [s]" if i == 2 else ""))
+    return FigureSpec("disturbance", _title("Disturbance estimation", records, meta), "paper Fig. 7", (12.0, 8.0),
+                      (3, 2), panels, width_ratios=(1.5, 1.0), sharex=True,
+                      adjust={"left": 0.07, "right": 0.98, "bottom": 0.07, "top": 0.92, "hspace": 0.12,
+                              "wspace": 0.22})
+
+
+def position_estimate(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    first = next(iter(records.values()))
+    panels = []
+    for i, axis in enumerate(AXES):
+        noise = 1e3 * (first.position_meas[:, i] - first.position_true[:, i])
+        series = [_line(first.t_s, noise, f"sensor noise: mean {np.nanmean(noise):+.1f} mm, σ {np.nanstd(noise):.1f} mm",
+                        color="0.7", lw=0.5)]
+        values = [noise]
+        for label, rec, c in _items(records):
+            err = 1e3 * (rec.position_est[:, i] - rec.position_true[:, i])
+            series.append(_line(rec.t_s, err, f"{label} ẑ1 − true: RMSE {rms(err):.2f} mm", color=c, lw=0.8))
+            values.append(err)
+        ylim, note = robust_ylim(first.t_s, values, after_s=0.5, unit=" mm")
+        panels.append(Panel(series, ylabel=f"{axis} [mm]", ylim=ylim, note=note, xlabel="t [s]" if i == 2 else ""))
+    return FigureSpec("position_estimate",
+                      _title("Position estimation error ẑ1 − truth", records, meta),
+                      "Table 1: position estimation; noise: paper Fig. 4", (10.0, 7.5), (3, 1), panels, sharex=True,
+                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.07, "top": 0.93, "hspace": 0.12})
+
+
+def wind(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    label, first = next(iter(records.items()))
+    panels = []
     for i, name in enumerate(("north", "east", "down")):
-        ax.plot(first.t_s, first.wind_ned_mps[:, i], lw=0.8, label=name)
-    ax.set_xlabel("t [s]"); ax.set_ylabel("wind [m/s]"); ax.grid(True); ax.legend()
-    ax.set_title("Wind (mean + Von Kármán turbulence)")
-    paths.append(_save(fig, out / "wind.png"))
-    return paths
+        w = first.wind_ned_mps[:, i]
+        mean = float(np.nanmean(w))
+        t_ends = first.t_s[[0, -1]]
+        series = [_line(first.t_s, w, f"σ {np.nanstd(w):.2f} m/s", color=OTHER_COLORS[i], lw=0.7),
+                  _line(t_ends, [mean, mean], f"mean over the flight {mean:+.2f} m/s", color="k", lw=1.1, ls="--")]
+        if meta.mean_wind_ned_mps is not None:
+            m = meta.mean_wind_ned_mps[i]
+            series.append(_line(t_ends, [m, m], f"configured mean {m:+.1f} m/s", color="tab:red", lw=1.0, ls=":"))
+        panels.append(Panel(series, ylabel=f"{name} [m/s]", ncol=3, xlabel="t [s]" if i == 2 else ""))
+    return FigureSpec("wind", f"Wind at the vehicle (mean + Von Kármán turbulence) — {meta.who([label])}",
+                      "paper Fig. 3", (10.0, 6.5), (3, 1), panels, sharex=True,
+                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.08, "top": 0.92, "hspace": 0.12})
 
+
+def rmse_by_seed(runs: dict[str, list[dict]], meta: PlotMeta) -> FigureSpec:
+    """Position RMSE per axis (panel) and controller (a column of points, one per seed, and mean ± sd beside
+    it) with the paper's Table 1 value as a red diamond. ``runs``: ``{controller: [metrics.json dicts]}``."""
+    labels = list(runs)
+    panels = []
+    for k, axis in enumerate(AXES):
+        series = []
+        for j, label in enumerate(labels):
+            c = color(label, j)
+            v = np.array([m["position"][axis]["rmse"] for m in runs[label]])
+            jitter = np.linspace(-0.12, 0.12, len(v)) if len(v) > 1 else np.zeros(1)
+            series.append(_line(j + jitter, v, "one seed" if j == 0 and k == 2 else None, color=c, marker="o",
+                                ms=4, ls="none", alpha=0.75))
+            mean, sd = float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
+            series.append(_line([j + 0.3, j + 0.3], [mean - sd, mean + sd], None, color="k", lw=1.2))
+            series.append(_line([j + 0.3], [mean], "mean ± sd" if j == 0 and k == 2 else None, color="k", marker="_",
+                                ms=14, mew=2, ls="none"))
+            paper = PAPER_TABLE1.get(label, {}).get("position", {}).get(axis, {}).get("rmse")
+            if paper is not None:
+                series.append(_line([j], [paper], "paper Table 1" if j == 0 and k == 2 else None, color="tab:red",
+                                    marker="D", ms=8, mfc="none", mew=1.6, ls="none"))
+        panels.append(Panel(series, ylabel="position RMSE [m]" if k == 0 else "", title=AXIS_NAMES[k],
+                            legend="upper right" if k == 2 else None,
+                            xticks=(tuple(range(len(labels))), tuple(labels))))
+    n = len(next(iter(runs.values())))
+    seeds = f" ({meta.seeds[0]}–{meta.seeds[-1]})" if meta.seeds else ""
+    return FigureSpec("rmse_by_seed", f"Position RMSE over {n} seeds{seeds}, per controller and axis", "paper Table 1",
+                      (11.0, 4.8), (1, 3), panels, adjust={"left": 0.07, "right": 0.98, "bottom": 0.12, "top": 0.86,
+                                                           "wspace": 0.25})
+
+
+FIGURES: dict[str, Callable[[dict, PlotMeta], FigureSpec]] = {  # file stem → spec; see the module docstring
+    "top_view": top_view, "trajectory_3d": trajectory_3d, "position_tracking": position_tracking,
+    "tracking_error": tracking_error, "attitude": attitude, "controls": controls, "adaptive_gains": adaptive_gains,
+    "disturbance": disturbance, "position_estimate": position_estimate, "wind": wind,
+}
+#: Two workers, about equal work each (measured: panels and points drawn).
+SHARES = (("controls", "attitude", "top_view", "trajectory_3d", "wind"),
+          ("disturbance", "position_tracking", "adaptive_gains", "tracking_error", "position_estimate"))
+
+
+# --------------------------------------------------------------------------------------------- drawing
+def _use_agg() -> None:
+    import matplotlib
+
+    if matplotlib.get_backend().lower() != "agg":
+        matplotlib.use("Agg")
+
+
+class Canvas:
+    """A matplotlib figure built from a :class:`FigureSpec`; :meth:`update` takes the next spec of the same
+    layout (new data, labels, limits) without rebuilding axes and ticks — what makes redrawing cheap."""
+
+    def __init__(self, spec: FigureSpec) -> None:
+        _use_agg()
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        from matplotlib.ticker import MaxNLocator
+
+        self.key = spec.layout_key()
+        self.fig = fig = Figure(figsize=spec.size, dpi=DPI)
+        FigureCanvasAgg(fig)
+        rows, cols = spec.grid
+        if spec.projection == "3d":
+            axes = [fig.add_subplot(projection="3d")]
+        else:
+            grid = fig.subplots(rows, cols, squeeze=False, sharex="col" if spec.sharex else False,
+                                gridspec_kw={"width_ratios": spec.width_ratios} if spec.width_ratios else None)
+            axes = list(grid.ravel())
+        fig.subplots_adjust(**spec.adjust)
+        self.axes = axes
+        self.lines: list[list] = []
+        self.spans: list[list] = []
+        self.legends: list = []
+        self.notes: list = []
+        for ax, panel in zip(axes, spec.panels):
+            if spec.projection != "3d":
+                ax.xaxis.set_major_locator(MaxNLocator(7, steps=NICE_STEPS))
+                ax.yaxis.set_major_locator(MaxNLocator(6, steps=NICE_STEPS))
+                ax.grid(True, alpha=0.4)
+            if panel.equal:
+                ax.set_aspect("equal", adjustable="datalim")
+            if spec.projection == "3d":
+                lines = [ax.plot([], [], [], **s.style)[0] for s in panel.series]
+            else:
+                lines = [ax.plot([], [], **s.style)[0] for s in panel.series]
+            self.lines.append(lines)
+            self.spans.append([ax.axvspan(0.0, 1.0, color="0.88", zorder=0, lw=0) for _ in panel.spans])
+            handles = [ln for ln, s in zip(lines, panel.series) if s.label is not None]
+            legend = None
+            if panel.legend and handles:
+                kw = {"fontsize": 8, "ncol": panel.ncol}
+                if panel.legend == "outside":
+                    kw.update(loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+                else:
+                    kw.update(loc=panel.legend, framealpha=0.85)
+                legend = ax.legend(handles, [" "] * len(handles), **kw)
+            self.legends.append(legend)
+            self.notes.append(ax.text(0.005, 0.02, "", transform=ax.transAxes, fontsize=7, color="tab:red",
+                                      va="bottom") if spec.projection != "3d" else None)
+        self.title = fig.text(0.01, 0.995, "", fontsize=11, ha="left", va="top")
+        self.subtitle = fig.text(0.01, 0.968, "", fontsize=8, ha="left", va="top", color="0.35")
+        self.paper = fig.text(0.99, 0.995, "", fontsize=9, ha="right", va="top", color="0.35")
+
+    def update(self, spec: FigureSpec) -> "Canvas":
+        if spec.layout_key() != self.key:
+            raise ValueError(f"{spec.name}: another layout; build a new Canvas")
+        self.title.set_text(spec.title)
+        self.subtitle.set_text(spec.subtitle)
+        self.paper.set_text(spec.paper)
+        for ax, panel, lines, spans, legend, note in zip(self.axes, spec.panels, self.lines, self.spans,
+                                                         self.legends, self.notes):
+            for line, s in zip(lines, panel.series):
+                if s.z is not None:
+                    line.set_data_3d(s.x, s.y, s.z)
+                else:
+                    line.set_data(*envelope(s.x, s.y))
+            for rect, (lo, hi) in zip(spans, panel.spans):
+                rect.set_x(lo)
+                rect.set_width(hi - lo)
+            if legend is not None:
+                for text, s in zip(legend.get_texts(), [s for s in panel.series if s.label is not None]):
+                    text.set_text(s.label)
+            if note is not None:
+                note.set_text(panel.note)
+            ax.set_ylabel(panel.ylabel)
+            ax.set_xlabel(panel.xlabel)
+            ax.set_title(panel.title, fontsize=9)
+            if panel.xticks is not None:
+                ax.set_xticks(panel.xticks[0], panel.xticks[1], fontsize=8)
+                ax.set_xlim(-0.6, len(panel.xticks[0]) - 0.4)
+            if spec.projection == "3d":
+                self._limits_3d(ax, panel)
+            else:
+                self._limits(ax, panel)
+        return self
+
+    @staticmethod
+    def _limits(ax, panel: Panel) -> None:
+        ax.relim()
+        ax.set_autoscaley_on(True)
+        ax.set_autoscalex_on(panel.xticks is None)
+        ax.autoscale_view()
+        if panel.ylim is not None:
+            ax.set_ylim(panel.ylim)
+        elif panel.xticks is not None:
+            ax.set_ylim(bottom=0.0)
+
+    @staticmethod
+    def _limits_3d(ax, panel: Panel) -> None:
+        ax.set_zlabel(panel.zlabel)
+        data = [np.concatenate([s.x for s in panel.series]), np.concatenate([s.y for s in panel.series]),
+                np.concatenate([s.z for s in panel.series])]
+        for setter, values in zip((ax.set_xlim3d, ax.set_ylim3d, ax.set_zlim3d), data):
+            values = values[np.isfinite(values)]
+            if values.size:
+                lo, hi = float(values.min()), float(values.max())
+                pad = 0.05 * max(hi - lo, 1e-3)
+                setter(lo - pad, hi + pad)
+        ax.view_init(elev=25, azim=-60)
+
+    def save(self, path: str | Path) -> Path:
+        """PNG at a fast zlib level: drawing, not compressing, is what a reader waits for."""
+        self.fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
+        return Path(path)
+
+    def draw(self) -> None:
+        self.fig.canvas.draw()
+
+
+_CANVASES: dict[str, Canvas] = {}  # this process's built figures, by name (kept for the next draw)
+
+
+def render(spec: FigureSpec, path: str | Path) -> Path:
+    """Draw ``spec`` to ``path``, reusing this process's figure of the same name and layout if there is one."""
+    canvas = _CANVASES.get(spec.name)
+    if canvas is None or canvas.key != spec.layout_key():
+        canvas = _CANVASES[spec.name] = Canvas(spec)
+    return canvas.update(spec).save(path)
+
+
+def build(name: str, records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    """The spec of figure ``name`` of :data:`FIGURES`, with the meta's note as subtitle."""
+    spec = FIGURES[name](records, meta)
+    spec.subtitle = meta.note
+    return spec
+
+
+def draw(name: str, records: dict[str, FlightRecord], meta: PlotMeta, out_dir: str | Path) -> Path:
+    """Figure ``name`` of :data:`FIGURES` to ``out_dir/name.png``."""
+    return render(build(name, records, meta), Path(out_dir) / f"{name}.png")
+
+
+def placeholder_record(duration_s: float, rate_hz: float = 100.0) -> FlightRecord:
+    """A record of the right shape (zeros, a time axis) to build and pre-draw figures before the flight ends."""
+    n = max(2, int(round(duration_s * rate_hz)))
+    widths = {"gain_k1": 6, "sigma": 6, "motor_speeds_rad_s": 4, "thrust_n": 0}
+    kwargs = {}
+    for f in fields(FlightRecord):
+        if f.name == "extra":
+            continue
+        if f.name == "t_s":
+            kwargs["t_s"] = np.arange(n) / rate_hz
+        else:
+            w = widths.get(f.name, 3)
+            kwargs[f.name] = np.zeros(n) if w == 0 else np.zeros((n, w))
+    return FlightRecord(**kwargs)
+
+
+def prepare(names: Sequence[str], labels: Sequence[str], meta: PlotMeta, duration_s: float,
+            rate_hz: float = 100.0) -> None:
+    """Build and draw ``names`` once on placeholder data for ``labels`` (axes, ticks, fonts ready), so drawing
+    the flight afterwards only sets the data."""
+    _use_agg()
+    rec = placeholder_record(duration_s, rate_hz)
+    records = {label: rec for label in labels}
+    for name in names:
+        spec = build(name, records, meta)
+        canvas = _CANVASES[name] = Canvas(spec)
+        canvas.update(spec).draw()
+
+
+# --------------------------------------------------------------------------------------------- workers
+def _worker(conn, names: Sequence[str], labels: Sequence[str], meta: PlotMeta, duration_s: float) -> None:
+    """A drawing process: prepares its ``names``, then draws them for every ("plot", records, meta, out_dir)
+    it receives, answering ("done", path) per file and ("end", None) per request."""
+    try:
+        prepare(names, labels, meta, duration_s)
+    except Exception:  # a broken template is rebuilt from the real data below
+        pass
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            return
+        if msg[0] == "stop":
+            return
+        _, records, meta, out_dir, extra = msg
+        try:
+            for name in names:
+                conn.send(("done", draw(name, records, meta, out_dir)))
+            for spec_fn, args, filename in extra:
+                conn.send(("done", render(spec_fn(*args), Path(out_dir) / filename)))
+            conn.send(("end", None))
+        except Exception:
+            conn.send(("error", traceback.format_exc()))
+
+
+def default_processes() -> int:
+    """Two drawing processes with two or more cores, none (draw here) on one."""
+    return 2 if (os.cpu_count() or 1) >= 2 else 0
+
+
+class PlotWorkers:
+    """Processes that draw the figures, started *before* a flight for the records it will produce (``labels``,
+    ``duration_s``): they load matplotlib and pre-draw their figures while it flies, on the other core.
+
+    ``with PlotWorkers(["fxteso-asmc"], meta, 60.0) as w: ...fly...; paths = w.plot(records, out_dir, meta)``.
+    ``processes=0`` draws in this process. Linux forks (the workers inherit the imported modules); elsewhere
+    they are spawned.
+    """
+
+    def __init__(self, labels: Sequence[str], meta: PlotMeta, duration_s: float,
+                 processes: int | None = None) -> None:
+        self.processes = default_processes() if processes is None else max(0, int(processes))
+        self.shares = [tuple(FIGURES)] if self.processes <= 1 else \
+            [tuple(n for i, share in enumerate(SHARES) if i % self.processes == k for n in share)
+             for k in range(self.processes)]
+        self._conns: list = []
+        self._procs: list = []
+        if self.processes:
+            ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+            for share in self.shares:
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(target=_worker, args=(child, share, tuple(labels), meta, duration_s), daemon=True)
+                proc.start()
+                child.close()
+                self._conns.append(parent)
+                self._procs.append(proc)
+
+    def plot(self, records: dict[str, FlightRecord], out_dir: str | Path, meta: PlotMeta,
+             seed_runs: dict[str, list[dict]] | None = None,
+             on_done: Callable[[Path], None] | None = None) -> list[Path]:
+        """Every figure of :data:`FIGURES` (and rmse_by_seed.png given ``seed_runs``) into ``out_dir``; the paths
+        in :data:`FIGURES` order. ``on_done(path)`` is called as each file is written."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        extra = [(rmse_by_seed, (seed_runs, meta), "rmse_by_seed.png")] if seed_runs else []
+        paths: list[Path] = []
+        if not self._conns:
+            for name in FIGURES:
+                paths.append(draw(name, records, meta, out))
+                if on_done:
+                    on_done(paths[-1])
+            for spec_fn, args, filename in extra:
+                paths.append(render(spec_fn(*args), out / filename))
+                if on_done:
+                    on_done(paths[-1])
+        else:
+            for i, conn in enumerate(self._conns):
+                conn.send(("plot", records, meta, out, extra if i == len(self._conns) - 1 else []))
+            from multiprocessing.connection import wait
+
+            open_conns = list(self._conns)
+            while open_conns:
+                for conn in wait(open_conns):
+                    kind, value = conn.recv()
+                    if kind == "done":
+                        paths.append(Path(value))
+                        if on_done:
+                            on_done(paths[-1])
+                    elif kind == "end":
+                        open_conns.remove(conn)
+                    else:
+                        raise RuntimeError(f"plotting failed in a worker:\n{value}")
+        order = {f"{n}.png": i for i, n in enumerate([*FIGURES, "rmse_by_seed"])}
+        return sorted(paths, key=lambda p: order.get(p.name, len(order)))
+
+    def close(self) -> None:
+        for conn in self._conns:
+            try:
+                conn.send(("stop",))
+            except (OSError, ValueError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=5.0)
+            if proc.is_alive():
+                proc.kill()
+        self._conns, self._procs = [], []
+
+    def __enter__(self) -> "PlotWorkers":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def plot_flights(records: dict[str, FlightRecord], out_dir: str | Path, meta: PlotMeta | None = None,
+                 processes: int | None = 0) -> list[Path]:
+    """Every figure of :data:`FIGURES` for ``{label: record}`` in ``out_dir`` (here, or in ``processes``
+    workers); returns the paths."""
+    meta = meta or PlotMeta()
+    first = next(iter(records.values()))
+    with PlotWorkers(list(records), meta, float(first.t_s[-1] - first.t_s[0]), processes) as workers:
+        return workers.plot(records, out_dir, meta)
+
+
+__all__ = ["FIGURES", "FigureSpec", "Panel", "Series", "PlotMeta", "PlotWorkers", "Canvas", "plot_flights",
+           "rmse_by_seed", "draw", "render", "prepare", "envelope", "moving_mean", "unwrap_yaw", "robust_ylim",
+           "placeholder_record", "default_processes"]

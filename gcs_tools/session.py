@@ -58,11 +58,13 @@ def statustexts(tlog: str | Path) -> list[str]:
     return out
 
 
-def touchdowns(t_s: np.ndarray, on_ground: np.ndarray, vd_mps: np.ndarray) -> list[tuple[float, float]]:
-    """(time s, vertical speed m/s down just before contact) of every air → ground transition."""
+def touchdowns(t_s: np.ndarray, on_ground: np.ndarray, vd_mps: np.ndarray, window: int = 20) -> list[tuple[float, float]]:
+    """(time s, fastest descent m/s in the ``window`` ticks before contact) of every air → ground transition
+    (a gentle landing settles at z = 0 a few ticks before the plant calls it resting)."""
     ground = np.asarray(on_ground) > 0.5
+    vd = np.asarray(vd_mps)
     idx = np.flatnonzero(~ground[:-1] & ground[1:])
-    return [(float(t_s[i + 1]), float(vd_mps[i])) for i in idx]
+    return [(float(t_s[i + 1]), float(np.max(vd[max(0, i + 1 - window):i + 1]))) for i in idx]
 
 
 def session_summary(log_dir: str | Path, control_rate_hz: float = 100.0) -> dict:

@@ -180,7 +180,8 @@ def test_record_then_plot(vehicles, sitl, tmp_path):
         fh.write("not json\n")
     plot = sitl("plot", str(path), "--out", str(png))
     assert plot.returncode == 0, plot.stderr
-    assert "9 series from 1 vehicle(s)" in plot.stdout and "1 unreadable lines skipped" in plot.stdout
+    # altitude + setpoint, north/east + setpoints, roll/pitch + desired, yaw + desired, wind horizontal/up
+    assert "14 series from 1 vehicle(s)" in plot.stdout and "1 unreadable lines skipped" in plot.stdout
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
     empty = tmp_path / "empty.jsonl"
     empty.write_text("garbage\n")

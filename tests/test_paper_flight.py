@@ -71,7 +71,11 @@ def test_sitl_fly_inprocess_writes_metrics_table_and_plots(tmp_path):
             assert m[section][axis]["rmse"] == pytest.approx(np.sqrt(m[section][axis]["mse"]))
     assert set(m["control_norms"]) == {"thrust", "torque"}
     assert "RMSE" in proc.stdout and "Norms of control" in proc.stdout
-    for png in ("top_view", "position_tracking", "attitude", "adaptive_gains", "controls", "disturbance_error"):
+    from gcs_tools.plots import FIGURES
+
+    for png in FIGURES:
         assert (tmp_path / "plots" / f"{png}.png").stat().st_size > 10_000
+        assert f"{png}.png" in proc.stdout  # every file written is named
+    assert f"wrote {tmp_path / 'metrics.json'}" in proc.stdout and f"wrote {tmp_path / 'plots'}/" in proc.stdout
     cols = np.genfromtxt(tmp_path / "flight.csv", delimiter=",", names=True)
     assert len(cols) == 2000 and "position_true_z" in cols.dtype.names

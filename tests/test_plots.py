@@ -1,0 +1,120 @@
+"""The figures (gcs_tools.plots): what each draws is checked on its spec (pure numpy), and the drawing on real
+PNGs — a reused figure draws the same pixels as a fresh one, the worker processes the same as this one."""
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.config import load_config as load_autopilot
+from gcs_tools import plots
+from gcs_tools.inprocess import fly_inprocess
+from gcs_tools.metrics import PAPER_TABLE1, flight_metrics
+from sitl_plant.config import load_config as load_plant
+
+DURATION_S = 20.0
+
+
+@pytest.fixture(scope="module")
+def record():
+    return fly_inprocess(load_plant(environ={}), load_autopilot(environ={}), duration_s=DURATION_S).record
+
+
+def _panel_series(spec, ylabel_start):
+    return next(p for p in spec.panels if p.ylabel.startswith(ylabel_start)).series
+
+
+def test_envelope_keeps_every_columns_extremes_and_bounds_the_points():
+    rng = np.random.default_rng(1)
+    t = np.arange(100_000) * 0.01
+    y = rng.normal(size=t.size)
+    y[54_321] = 40.0  # a one-sample spike survives
+    te, ye = plots.envelope(t, y, max_points=2000)
+    assert len(te) <= 2000 and ye.max() == 40.0 and ye.min() == y.min()
+    assert np.all(np.diff(te) >= 0)
+    short_t, short_y = plots.envelope(t[:50], y[:50])
+    assert short_t is t[:50] or np.array_equal(short_t, t[:50])
+
+
+def test_yaw_is_unwrapped_on_every_trace_of_the_attitude_figure(record):
+    spec = plots.attitude({"fxteso-asmc": record}, plots.PlotMeta(seed=0))
+    yaw = _panel_series(spec, "yaw")
+    true = next(s for s in yaw if s.label == "true")
+    desired = next(s for s in yaw if s.label == "desired")
+    assert np.max(np.abs(np.diff(true.y))) < 5.0  # degrees per tick: no ±360° jumps
+    assert desired.y[-1] > 180.0 and true.y[-1] > 180.0  # ψ_d = 0.3 (t − 5) rad: past half a turn at 20 s
+    assert abs(true.y[-1] - desired.y[-1]) < 20.0  # both traces on the same unwrapped branch
+    error = [s for s in _panel_series(spec, "attitude error")]
+    assert all(np.nanmax(np.abs(s.y)) <= 180.0 for s in error)
+
+
+def test_tracking_error_legend_matches_table1_rmse(record):
+    spec = plots.tracking_error({"fxteso-asmc": record}, plots.PlotMeta(seed=0))
+    metrics = flight_metrics(record)["position"]
+    for panel, axis in zip(spec.panels, "xyz"):
+        label = panel.series[0].label
+        cm = float(label.split("RMSE ")[1].split(" cm")[0])
+        assert cm == pytest.approx(100 * metrics[axis]["rmse"], abs=0.051)
+
+
+def test_robust_limits_show_the_body_and_name_what_is_off_scale():
+    t = np.arange(1000) * 0.01
+    y = np.sin(t)
+    y[500] = 40.0
+    ylim, note = plots.robust_ylim(t, [y], q=0.5, unit=" N m")
+    assert ylim[1] < 2.0 and "max 40 N m at 5.0 s" in note
+    assert plots.robust_ylim(t, [np.sin(t)], q=0.5) == (None, "")
+
+
+def test_seed_chart_marks_table1_for_every_controller_the_paper_has():
+    runs = {c: [{"position": {a: {"rmse": 0.1 + 0.01 * s} for a in "xyz"}} for s in range(4)]
+            for c in ("fxteso-asmc", "neso-asmc", "asmc-nodc")}
+    spec = plots.rmse_by_seed(runs, plots.PlotMeta(seeds=(0, 1, 2, 3)))
+    for panel, axis in zip(spec.panels, "xyz"):
+        diamonds = [s for s in panel.series if s.style.get("marker") == "D"]
+        assert sorted(float(s.y[0]) for s in diamonds) == sorted(PAPER_TABLE1[c]["position"][axis]["rmse"]
+                                                                  for c in runs)
+        points = [s for s in panel.series if s.style.get("marker") == "o"]
+        assert [len(s.y) for s in points] == [4, 4, 4]
+
+
+def _pixels(path):
+    import matplotlib.image
+
+    return matplotlib.image.imread(str(path))
+
+
+def test_a_reused_figure_draws_the_same_pixels_as_a_fresh_one(record, tmp_path):
+    meta = plots.PlotMeta(seed=0)
+    plots.prepare(["controls"], ["fxteso-asmc"], meta, DURATION_S)  # built and drawn on placeholder data
+    reused = plots.draw("controls", {"fxteso-asmc": record}, meta, tmp_path)
+    plots._CANVASES.clear()
+    fresh = plots.render(plots.build("controls", {"fxteso-asmc": record}, meta), tmp_path / "fresh.png")
+    assert np.array_equal(_pixels(reused), _pixels(fresh))
+
+
+def test_workers_draw_every_figure_and_the_same_as_this_process(record, tmp_path):
+    meta = plots.PlotMeta(seed=0, mean_wind_ned_mps=(-8.0, 10.0, 6.0))
+    with plots.PlotWorkers(["fxteso-asmc"], meta, DURATION_S, processes=2) as workers:
+        done = []
+        paths = workers.plot({"fxteso-asmc": record}, tmp_path / "workers", meta, on_done=done.append)
+    assert [p.name for p in paths] == [f"{n}.png" for n in plots.FIGURES] and len(done) == len(plots.FIGURES)
+    here = plots.plot_flights({"fxteso-asmc": record}, tmp_path / "here", meta, processes=0)
+    for a, b in zip(paths, here):
+        assert a.stat().st_size > 20_000
+        assert np.array_equal(_pixels(a), _pixels(b)), a.name
+
+
+def test_comparison_figures_overlay_the_controllers(record, tmp_path):
+    other = fly_inprocess(load_plant(environ={}), load_autopilot(overrides={"controller": {"name": "asmc-nodc"}},
+                                                                 environ={}), duration_s=DURATION_S).record
+    records = {"fxteso-asmc": record, "asmc-nodc": other}
+    meta = plots.PlotMeta(seed=0, seeds=(0, 1, 2))
+    spec = plots.top_view(records, meta)
+    labels = [s.label for s in spec.panels[0].series if s.label]
+    assert {"fxteso-asmc", "asmc-nodc", "reference (eq 78)"} <= set(labels)
+    assert spec.panels[0].legend == "outside"  # beside the path, never on it
+    assert "seed 0 (drawn; seeds 0–2 flown)" in spec.title
+    paths = plots.plot_flights(records, tmp_path, meta)
+    assert len(paths) == len(plots.FIGURES) and all(p.stat().st_size > 20_000 for p in paths)
+    assert math.isfinite(plots.rms(record.thrust_n))

@@ -28,13 +28,37 @@ COMMAND_MODULES = (
     "gcs_tools.vehicle_cmd",
     "gcs_tools.up",
 )
+#: Which module registers each subcommand: `sitl fly ...` imports only gcs_tools.fly (0.2 s less start-up).
+COMMANDS = {"fly": "gcs_tools.fly", "report": "gcs_tools.report", "wind": "gcs_tools.wind_cmd",
+            "latency": "gcs_tools.latency", "monitor": "gcs_tools.monitor", "router": "gcs_tools.monitor",
+            "record": "gcs_tools.record", "plot": "gcs_tools.record", "mission": "gcs_tools.mission_cmd",
+            **{c: "gcs_tools.vehicle_cmd" for c in ("arm", "disarm", "takeoff", "land", "rtl", "mode")},
+            "up": "gcs_tools.up"}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sitl", description=__doc__.splitlines()[0])
+def version() -> str:
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as package_version
+
+    try:
+        return package_version("fxt-sitl")
+    except PackageNotFoundError:  # pragma: no cover - run from a source tree that was never installed
+        return "unknown"
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The `sitl` parser; given ``argv`` naming a subcommand, only that subcommand's module is imported."""
+    parser = argparse.ArgumentParser(
+        prog="sitl", description="The ground side of fxt-sitl: fly the paper's scenario and report on it, inspect "
+                                 "the wind, measure the loop's latency, run plant + autopilot for ground stations, "
+                                 "and monitor, record and fly a running vehicle.",
+        epilog="`sitl COMMAND --help` describes each command and its options.")
+    parser.add_argument("--version", action="version", version=f"sitl (fxt-sitl) {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
+    first = next((a for a in (argv or []) if not a.startswith("-")), None)
+    modules = [COMMANDS[first]] if first in COMMANDS else COMMAND_MODULES
+    for name in modules:
         importlib.import_module(name).register(sub)
     return parser
 
@@ -58,7 +82,8 @@ def dispatch(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    return dispatch(build_parser(), argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return dispatch(build_parser(argv), argv)
 
 
 def main_for(register, argv: list[str] | None = None) -> int:

@@ -229,7 +229,7 @@ def run(args) -> int:
     meta = PlotMeta(seed=seeds[0], seeds=tuple(seeds), mean_wind_ned_mps=plant_cfg.wind.mean_ned_mps,
                     note="" if args.inprocess else "two processes, MAVLink lockstep")
     # the drawing processes load matplotlib and pre-draw their figures while a single flight flies
-    workers = PlotWorkers(controllers, meta, args.duration) if not args.no_plots and single else None
+    workers = PlotWorkers() if not args.no_plots and single else None
     try:
         results, records, fly_s = _fly_all(args, console, controllers, seeds, out, single)
         if single:
@@ -250,7 +250,7 @@ def run(args) -> int:
         _report_files(console, args, out, controllers, seeds, single)
         if not args.no_plots:
             t_plot = time.perf_counter()
-            workers = workers or PlotWorkers(controllers, meta, args.duration)
+            workers = workers or PlotWorkers()
             paths = _plot(console, workers, records, out / "plots", meta, None if single else results)
             console.print(f"wrote {out / 'plots'}/  [dim]{len(paths)} figures in {time.perf_counter() - t_plot:.2f} s: "
                           f"{', '.join(p.name for p in paths)}[/]", highlight=False)

@@ -1,17 +1,20 @@
-"""`sitl latency` — fly the paper scenario in real time over UDP and report the loop's timing.
+"""`sitl latency` — fly the paper scenario in real time over UDP and report the loop's timing against its targets.
 
     sitl latency [--duration S] --out DIR [--controller NAME] [--seed N] [--speed-factor X] [--zenoh]
-                 [--rt-priority N]
+                 [--rt-priority N] [--json]
 
-Writes ``DIR/latency.json``::
+Prints a summary against the targets of the README (:data:`TARGETS`: round trip p50 ≤ 0.4 ms, p99 ≤ 1 ms,
+tick-period error p99 ≤ 0.5 ms, no missed ticks; measured on an idle 2-core machine) and writes
+``DIR/latency.json``::
 
     {"ticks", "deadline_misses", "rtt_ms": {"p50","p90","p99","max","mean","n"},
-     "compute_ms": {…}, "period_error_ms": {…}, …}
+     "compute_ms": {…}, "period_error_ms": {…}, "targets": […], …}
 
-prints the same, and saves ``DIR/latency.png`` (histograms). Definitions: ``rtt_ms`` is the plant's
-HIL_SENSOR-sent → matching HIL_ACTUATOR_CONTROLS-received time; ``compute_ms`` the autopilot's
-HIL_SENSOR-handled → controller-step-done time; ``period_error_ms`` the plant's ``|Δ send time − period|``
-between consecutive ticks (period = 1/(rate · speed factor)); percentiles as in :mod:`autopilot.timing`.
+(printed instead of the summary with ``--json``) and ``DIR/latency.png`` (histograms), beside the two processes'
+logs. Definitions: ``rtt_ms`` is the plant's HIL_SENSOR-sent → matching HIL_ACTUATOR_CONTROLS-received time;
+``compute_ms`` the autopilot's HIL_SENSOR-handled → controller-step-done time; ``period_error_ms`` the plant's
+``|Δ send time − period|`` between consecutive ticks (period = 1/(rate · speed factor)); percentiles as in
+:mod:`autopilot.timing`.
 """
 
 from __future__ import annotations
@@ -75,11 +78,40 @@ def save_histograms(directory: str | Path, period_ms: float, path: str | Path) -
     plt.close(fig)
 
 
+#: (what, report key, statistic, target ≤, unit): the README's real-time targets.
+TARGETS = (
+    ("sensor → actuator round trip p50", "rtt_ms", "p50", 0.4, "ms"),
+    ("sensor → actuator round trip p99", "rtt_ms", "p99", 1.0, "ms"),
+    ("tick-period error p99", "period_error_ms", "p99", 0.5, "ms"),
+    ("missed ticks (deadline misses)", "deadline_misses", None, 0, ""),
+)
+
+
+def check_targets(report: dict) -> list[dict]:
+    """Each target with the measured value and whether it is met (NaN, no sample: not met)."""
+    out = []
+    for what, key, stat, target, unit in TARGETS:
+        value = report[key] if stat is None else report[key][stat]
+        out.append({"what": what, "measured": value, "target": target, "unit": unit,
+                    "met": bool(value == value and value <= target)})
+    return out
+
+
 def format_report(report: dict) -> str:
-    lines = [f"ticks {report['ticks']}, deadline misses {report['deadline_misses']}"]
-    for key in ("rtt_ms", "compute_ms", "period_error_ms"):
-        d = report[key]
-        lines.append(f"{key:16s} p50 {d['p50']:.3f}  p90 {d['p90']:.3f}  p99 {d['p99']:.3f}  max {d['max']:.3f}")
+    """The summary: the targets, met or not, then the other figures (compute, maxima)."""
+    rows = check_targets(report)
+    lines = [f"{'':36s}{'measured':>12s}{'target':>10s}"]
+    for r in rows:
+        value = f"{r['measured']:.3f} {r['unit']}" if r["unit"] else f"{r['measured']}"
+        target = f"≤ {r['target']:g} {r['unit']}" if r["unit"] else f"{r['target']:g}"
+        lines.append(f"  {r['what']:34s}{value:>12s}{target:>10s}   {'ok' if r['met'] else 'MISSED'}")
+    c, t, p = report["compute_ms"], report["rtt_ms"], report["period_error_ms"]
+    lines.append(f"  {'controller compute p50 / p99':34s}{c['p50']:.3f} / {c['p99']:.3f} ms (HIL_SENSOR handled → "
+                 f"command ready)")
+    lines.append(f"  {'worst round trip / period error':34s}{t['max']:.3f} / {p['max']:.3f} ms")
+    met = sum(r["met"] for r in rows)
+    lines.append(f"{met} of {len(rows)} targets met" + ("" if met == len(rows) else
+                 " (the targets are for an idle machine; other busy processes delay the loop)"))
     return "\n".join(lines)
 
 
@@ -98,10 +130,17 @@ def run(args: argparse.Namespace) -> int:
     report["wall_time_s"] = art.wall_time_s
     report["zenoh"] = bool(args.zenoh)
     report["rt_priority"] = _rt_priority_granted(art, args.rt_priority)
+    report["targets"] = check_targets(report)
     (out / "latency.json").write_text(json.dumps(report, indent=2) + "\n")
     save_histograms(art.out_dir, period_ms, out / "latency.png")
-    print(json.dumps(report, indent=2))
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"sitl latency: {report['ticks']} ticks in real time (x{plant.link.speed_factor:g}, "
+          f"{report['wall_time_s']:.1f} s), {autopilot.controller.name}, seed {plant.sim.seed}, "
+          f"Zenoh {'on' if args.zenoh else 'off'}, priority {report['rt_priority'] or 'normal'}")
     print(format_report(report))
+    print(f"wrote {out / 'latency.json'}, {out / 'latency.png'} (histograms); the flight's logs are in {out}/")
     return 0
 
 
@@ -116,7 +155,7 @@ def _rt_priority_granted(art, asked: int) -> int:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("latency", help="fly in real time over UDP and report loop timing",
-                              description=__doc__.splitlines()[0].split(" — ")[1])
+                              description=__doc__.split("\n\n")[0].split(" — ")[1])
     p.add_argument("--duration", type=float, default=60.0, metavar="S", help="simulated seconds (default 60)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (logs, latency.json, latency.png)")
     p.add_argument("--controller", default=None, metavar="NAME",
@@ -130,7 +169,8 @@ def register(subparsers) -> None:
     p.add_argument("--rt-priority", type=rt_priority_arg, default=0, metavar="N",
                    help="run both tick loops at SCHED_FIFO priority N (1-99): no preemption by other busy "
                         "processes; needs root or CAP_SYS_NICE, else a warning and normal priority (default 0)")
+    p.add_argument("--json", action="store_true", help="print latency.json instead of the summary")
     p.set_defaults(func=run)
 
 
-__all__ = ["latency_report", "save_histograms", "format_report", "register"]
+__all__ = ["latency_report", "save_histograms", "format_report", "check_targets", "TARGETS", "register"]

@@ -326,14 +326,21 @@ def register(sub) -> None:
     common.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: the first heard)")
     msub = p.add_subparsers(dest="mission_command", metavar="ACTION")
     msub.required = True
-    up = msub.add_parser("upload", parents=[common], help="upload a .plan or .waypoints file")
-    up.add_argument("file")
+    up = msub.add_parser("upload", parents=[common], help="upload a .plan or .waypoints file",
+                         description="Upload a mission (MISSION_COUNT, MISSION_REQUEST_INT / MISSION_ITEM_INT, "
+                                     "MISSION_ACK); the file is checked first, and a refused mission leaves the "
+                                     "vehicle's mission as it was.")
+    up.add_argument("file", help=".plan (QGC JSON) or .waypoints (QGC WPL 110)")
     up.add_argument("--no-check", action="store_true", help="send items the vehicle would refuse")
-    down = msub.add_parser("download", parents=[common], help="download the mission (print it, or save FILE)")
+    down = msub.add_parser("download", parents=[common], help="download the mission (print it, or save FILE)",
+                           description="Download the vehicle's mission and print it, or save it as FILE.")
     down.add_argument("file", nargs="?", help=".plan (QGC JSON) or .waypoints (QGC WPL 110)")
-    msub.add_parser("clear", parents=[common], help="clear the mission on the vehicle")
-    fly = msub.add_parser("run", parents=[common], help="upload, arm, start, follow, land, summarize")
-    fly.add_argument("file")
+    msub.add_parser("clear", parents=[common], help="clear the mission on the vehicle",
+                    description="Clear the vehicle's mission (MISSION_CLEAR_ALL).")
+    fly = msub.add_parser("run", parents=[common], help="upload, arm, start, follow, land, summarize",
+                          description="Upload FILE, arm, start the mission, follow it with a progress bar until "
+                                      "it has landed, and print a summary.")
+    fly.add_argument("file", help=".plan (QGC JSON) or .waypoints (QGC WPL 110)")
     fly.add_argument("--no-check", action="store_true", help="send items the vehicle would refuse")
     fly.add_argument("--max-time", type=float, default=900.0, metavar="S", help="give up after S (default 900)")
     p.set_defaults(func=run)

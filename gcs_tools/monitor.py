@@ -1,7 +1,8 @@
 """`sitl monitor` — a live terminal view of one or many vehicles over Zenoh; `sitl router` — a zenoh router.
 
 Vehicles are discovered by their liveliness tokens ``sitl/<vehicle>``; each row shows the latest
-``status``, ``position``, ``attitude``, ``estimator``, ``wind`` and ``timing`` samples (docs/zenoh.md).
+``status``, ``position``, ``state``, ``attitude``, ``wind`` samples and the bridged MAVLink SYS_STATUS and
+GPS_RAW_INT (docs/zenoh.md) in 80 columns; ``--wide`` adds ``estimator`` and ``timing``.
 ``--once`` queries every vehicle's ``sitl/<vehicle>/snapshot`` and prints one table.
 """
 
@@ -96,16 +97,20 @@ class FleetView:
                 self.alive[parts[1]] = sample.kind == zenoh.SampleKind.PUT
                 self.latest.setdefault(parts[1], {})
 
-    def table(self, now: float | None = None) -> Table:
+    def table(self, now: float | None = None, wide: bool = False) -> Table:
+        """The fleet as a table: :data:`COLUMNS` (fits 80 columns), or with ``wide`` :data:`WIDE_COLUMNS` too."""
         now = time.monotonic() if now is None else now
-        table = Table(title="fxt-sitl vehicles on Zenoh", box=box.SIMPLE_HEAD, pad_edge=False)
-        for col in COLUMNS:
-            table.add_column(col, justify="left" if col in ("vehicle", "mode") else "right", no_wrap=True)
+        columns = COLUMNS + (WIDE_COLUMNS if wide else ())
+        table = Table(title="fxt-sitl vehicles on Zenoh", box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True,
+                      title_justify="left")
+        for col in columns:
+            table.add_column(col, justify="left" if col in ("vehicle", "mode", "GPS") else "right", no_wrap=True)
         with self._lock:
             rows = [(v, dict(self.latest.get(v, {})), self.alive.get(v, False), self.last_rx.get(v))
                     for v in sorted(set(self.latest) | set(self.alive))]
         for vehicle, topics, alive, rx in rows:
-            table.add_row(*vehicle_row(vehicle, topics, alive, None if rx is None else now - rx))
+            cells = vehicle_row(vehicle, topics, alive, None if rx is None else now - rx)
+            table.add_row(*(cells if wide else cells[:len(COLUMNS)]))
         return table
 
 
@@ -117,35 +122,58 @@ def _fmt(values, scale: float = 1.0, digits: int = 2) -> str:
     return " ".join("—" if v is None or not math.isfinite(v) else f"{v * scale:.{digits}f}" for v in values)
 
 
-COLUMNS = ("vehicle", "mode", "t s", "N E D m", "roll pitch yaw °", "disturb. x y z m/s²", "wind m/s",
-           "p99 period/cpu ms", "drops", "age s")
+#: The compact table (80 columns): what a pilot looks at.
+COLUMNS = ("vehicle", "mode", "alt m", "m/s", "hdg°", "batt", "GPS", "item", "wind m/s", "age s")
+#: ``--wide`` adds the engineer's columns.
+WIDE_COLUMNS = ("t s", "N E D m", "roll pitch yaw °", "disturb. x y z m/s²", "p99 period/cpu ms", "drops")
+GPS_FIX = {0: "none", 1: "none", 2: "2D", 3: "3D", 4: "DGPS", 5: "RTKf", 6: "RTK"}
+
+
+def _mavlink(topics: dict[str, dict], name: str) -> dict:
+    return (topics.get(f"mavlink/{name}") or {}).get("fields") or {}
 
 
 def vehicle_row(vehicle: str, topics: dict[str, dict], alive: bool, age_s: float | None) -> list[str]:
-    """The cells of one vehicle's row (see COLUMNS); a vehicle whose token went away is shown red."""
+    """The cells of one vehicle's row (:data:`COLUMNS` then :data:`WIDE_COLUMNS`); a vehicle whose token went
+    away is shown red."""
     status = topics.get("status", {})
     pos = topics.get("position", {})
     att = topics.get("attitude", {})
     est = topics.get("estimator", {})
     wind = topics.get("wind", {})
     timing = topics.get("timing", {})
+    state = topics.get("state", {})
     t = max((p.get("t", -math.inf) for p in topics.values() if isinstance(p.get("t"), (int, float))),
             default=None)
+    ned = pos.get("position_ned_m")
+    alt = pos.get("altitude_m", -ned[2] if isinstance(ned, list) and ned[2] is not None else None)
+    vel = state.get("velocity_ned_mps")
+    speed = math.hypot(vel[0], vel[1]) if isinstance(vel, list) and None not in vel[:2] else None
+    euler = att.get("euler_rad")
+    heading = round(math.degrees(euler[2])) % 360 if isinstance(euler, list) and euler[2] is not None else None
+    battery = _mavlink(topics, "SYS_STATUS").get("battery_remaining")
+    gps = _mavlink(topics, "GPS_RAW_INT")
+    gps_txt = f"{GPS_FIX.get(gps.get('fix_type'), '?')} {gps.get('satellites_visible', '?')}" if gps else "—"
+    current, count = status.get("mission_current"), status.get("mission_count")
+    item = f"{current}/{count}" if count else "—"
+    wind_txt = "—"  # on the ground the drag inversion of the disturbance estimate means nothing
+    landed = status.get("landed_state") == "on_ground" or status.get("armed") is False
+    if wind.get("wind_ned_mps") is not None and not landed:
+        wind_txt = f"{wind.get('horizontal_speed_mps', 0.0):.1f}@{wind.get('direction_from_deg', 0.0):03.0f}"
     dist = est.get("disturbance_estimate")
     armed = status.get("armed")
-    wind_txt = "—"
-    if wind.get("wind_ned_mps") is not None:
-        wind_txt = f"{wind.get('horizontal_speed_mps', 0.0):.1f} from {wind.get('direction_from_deg', 0.0):03.0f}°"
     period = (timing.get("period_error_ms") or {}).get("p99")
     compute = (timing.get("compute_ms") or {}).get("p99")
     drops = (timing.get("telemetry") or topics.get("snapshot", {}).get("bridge") or {}).get("dropped")
     mode = str(status.get("mode", "—"))
     if armed is not None:
         mode += " [bold red]armed[/]" if armed else " disarmed"
-    return [f"[green]{vehicle}[/]" if alive else f"[red]{vehicle} (gone)[/]", mode, _fmt(t, digits=1),
-            _fmt(pos.get("position_ned_m")), _fmt(att.get("euler_rad"), math.degrees(1), 1),
-            _fmt(dist[:3] if isinstance(dist, list) else None), wind_txt, f"{_fmt(period)}/{_fmt(compute)}",
-            "—" if drops is None else str(drops), _fmt(age_s, digits=1)]
+    return [f"[green]{vehicle}[/]" if alive else f"[red]{vehicle} (gone)[/]", mode, _fmt(alt), _fmt(speed, digits=1),
+            _fmt(heading, digits=0), "—" if battery is None or battery < 0 else f"{battery}%", gps_txt, item,
+            wind_txt, _fmt(age_s, digits=1),
+            _fmt(t, digits=1), _fmt(ned), _fmt(euler, math.degrees(1), 1),
+            _fmt(dist[:3] if isinstance(dist, list) else None), f"{_fmt(period)}/{_fmt(compute)}",
+            "—" if drops is None else str(drops)]
 
 
 def _snapshots(session: zenoh.Session, view: FleetView, key: str, timeout_s: float) -> None:
@@ -197,7 +225,7 @@ def run_monitor(args: argparse.Namespace) -> int:
     session = open_client(args.connect, "sitl monitor")
     if session is None:
         return 1
-    console = Console() if sys.stdout.isatty() else Console(width=160)
+    console = Console() if sys.stdout.isatty() else Console(width=200 if args.wide else 80)
     key = vehicle_key(args.vehicle)
     view = FleetView()
     with session:
@@ -211,17 +239,17 @@ def run_monitor(args: argparse.Namespace) -> int:
                 print(f"sitl monitor: no vehicle {'' if key == 'sitl/*' else key + ' '}found within "
                       f"{args.timeout:g} s", file=sys.stderr)
                 return 1
-            console.print(view.table())
+            console.print(view.table(wide=args.wide))
             return 0
         session.liveliness().declare_subscriber(key, view.on_liveliness, history=True)
         session.declare_subscriber(f"{key}/**", view.on_sample)
         _snapshots(session, view, key, args.timeout)
         deadline = math.inf if args.duration is None else time.monotonic() + args.duration
         try:
-            with Live(view.table(), console=console, refresh_per_second=4) as live:
+            with Live(view.table(wide=args.wide), console=console, refresh_per_second=4) as live:
                 while time.monotonic() < deadline:
                     time.sleep(0.25)
-                    live.update(view.table())
+                    live.update(view.table(wide=args.wide))
         except KeyboardInterrupt:
             pass
     return 0
@@ -258,13 +286,21 @@ def add_connect_argument(parser: argparse.ArgumentParser) -> None:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("monitor", help="live terminal view of the vehicles on Zenoh",
-                              description=__doc__.splitlines()[0])
+                              description="A live table of every vehicle on Zenoh (discovered by its liveliness "
+                                          "token): mode and arming, altitude, speed, attitude, battery, GPS, "
+                                          "mission item, wind, loop timing; 80 columns wide. --once prints one "
+                                          "table from the vehicles' snapshots.")
     add_connect_argument(p)
     p.add_argument("--once", action="store_true", help="print one snapshot table and exit (1 if no vehicle)")
     p.add_argument("--timeout", type=float, default=3.0, metavar="S", help="discovery/query timeout (default 3 s)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--wide", action="store_true",
+                   help="also N E D, attitude, disturbance estimate, loop timing, telemetry drops (~170 columns)")
     p.set_defaults(func=run_monitor)
-    r = subparsers.add_parser("router", help="run a zenoh router (Python runtime) for machines without zenohd")
+    r = subparsers.add_parser("router", help="run a zenoh router (Python runtime) for machines without zenohd",
+                              description="Run a zenoh router in this process (the eclipse-zenoh runtime in router "
+                                          "mode, the same code zenohd runs) until Ctrl-C or SIGTERM. Start every "
+                                          "autopilot with --zenoh-connect tcp/HOST:7447 and point monitors at it.")
     r.add_argument("--listen", metavar="ENDPOINT", action="append", default=None,
                    help=f"listen endpoint (default {DEFAULT_ENDPOINT}; repeatable)")
     r.set_defaults(func=run_router)

@@ -21,10 +21,15 @@ rmse_by_seed.png      Table 1          multi-seed runs: position RMSE per axis a
 ===================== ================ ==============================================================
 
 Every figure is a pure function ``records, meta -> FigureSpec`` (panels of series, labels, limits, notes: numpy
-only). :class:`Canvas` turns a spec into a matplotlib figure and can take the next spec of the same layout
-without being rebuilt, so a worker process builds and draws every figure once on placeholder data while the
-flight flies (:class:`PlotWorkers`), and afterwards only sets the data and renders. Long series are drawn as a
-min/max envelope per pixel column (:func:`envelope`); layouts are fixed (no tight_layout pass).
+only); :class:`Canvas` turns a spec into a matplotlib figure, and takes the next spec of the same layout
+without being rebuilt (:func:`render` keeps one per figure name in each process).
+
+Speed (``sitl fly`` draws ten figures after a flight of about a second): :class:`PlotWorkers` are started
+before the flight, load matplotlib while it flies and then draw their share of the figures in parallel;
+layouts are fixed (no tight_layout pass); long series are drawn as a min/max envelope per pixel column
+(:func:`envelope`), and a dense noise band as one filled band (:func:`band`) instead of thousands of
+zigzags; PNGs are written at zlib level 1. What remains is matplotlib's own cost per axes (~20 ms on an idle
+core for ticks, labels and the frame), about 45 axes in all.
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ OTHER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown"
 REF = {"color": "k", "lw": 1.0, "ls": "--"}
 DPI = 100
 MAX_POINTS = 3000  # per line: longer series are drawn as a min/max envelope of half as many columns
+BAND_COLUMNS = 1000  # a dense noisy series is drawn as a filled min/max band of this many columns
 ZOOM_S = 4.0  # steady-state zoom window of the position and attitude figures
 ZOOM_CONTROLS_S = 5.0
 STEADY_AFTER_S = 10.0  # after the take-off climb and the start of the circle (eq 78: t = 5 s, 10 s)
@@ -118,8 +124,8 @@ class FigureSpec:
 
     def layout_key(self) -> tuple:
         return (self.name, self.grid, self.projection, tuple(
-            (len(p.series), tuple(s.label is not None for s in p.series), len(p.spans), p.legend, p.ncol)
-            for p in self.panels))
+            (tuple((s.label is not None, s.z is None and band(s.x, s.y) is not None) for s in p.series),
+             len(p.spans), p.legend, p.ncol) for p in self.panels))
 
 
 # --------------------------------------------------------------------------------------------- helpers
@@ -134,6 +140,24 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tupl
     lo = np.minimum.reduceat(y, starts)
     hi = np.maximum.reduceat(y, starts)
     return np.repeat(t[starts], 2), np.column_stack([lo, hi]).ravel()
+
+
+def band(x: np.ndarray, y: np.ndarray, columns: int = BAND_COLUMNS) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(x, low, high) per column if the series is a dense noise band — more than two samples a column, and a
+    median column height over 1 % of its range and over 3× the step from column to column (noise, not a
+    steep smooth curve) — drawn as one filled band, as such a dense line looks, at a fraction of the cost of
+    stroking thousands of zigzags; None for a series better drawn as a line."""
+    n = len(x)
+    if n <= 2 * columns or not np.isfinite(y).any():
+        return None
+    starts = np.linspace(0, n, columns + 1).astype(int)[:-1]
+    lo, hi = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
+    height = np.nanmedian(hi - lo)
+    span = np.nanmax(y) - np.nanmin(y)
+    step = np.nanmedian(np.abs(np.diff(0.5 * (hi + lo))))
+    if not (span > 0 and height > 0.01 * span and height > 3.0 * step):
+        return None
+    return x[starts], lo, hi
 
 
 def moving_mean(y: np.ndarray, n: int) -> np.ndarray:
@@ -511,6 +535,8 @@ class Canvas:
         _use_agg()
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
+        from matplotlib.lines import Line2D
+        from matplotlib.collections import PolyCollection
         from matplotlib.ticker import MaxNLocator
 
         self.key = spec.layout_key()
@@ -532,17 +558,26 @@ class Canvas:
         for ax, panel in zip(axes, spec.panels):
             if spec.projection != "3d":
                 ax.xaxis.set_major_locator(MaxNLocator(7, steps=NICE_STEPS))
-                ax.yaxis.set_major_locator(MaxNLocator(6, steps=NICE_STEPS))
+                ax.yaxis.set_major_locator(MaxNLocator(5, steps=NICE_STEPS))
                 ax.grid(True, alpha=0.4)
             if panel.equal:
                 ax.set_aspect("equal", adjustable="datalim")
-            if spec.projection == "3d":
-                lines = [ax.plot([], [], [], **s.style)[0] for s in panel.series]
-            else:
-                lines = [ax.plot([], [], **s.style)[0] for s in panel.series]
+            lines, handles = [], []
+            for s in panel.series:
+                if spec.projection == "3d":
+                    art = handle = ax.plot([], [], [], **s.style)[0]
+                elif band(s.x, s.y) is not None:  # a collection: relim() skips it, _limits adds its extent
+                    art = PolyCollection([], lw=0, facecolors=s.style.get("color"), alpha=s.style.get("alpha", 1.0),
+                                         zorder=s.style.get("zorder", 2))
+                    ax.add_collection(art, autolim=False)
+                    handle = Line2D([], [], **s.style)  # the legend shows it as the line it stands for
+                else:
+                    art = handle = ax.plot([], [], **s.style)[0]
+                lines.append(art)
+                if s.label is not None:
+                    handles.append(handle)
             self.lines.append(lines)
             self.spans.append([ax.axvspan(0.0, 1.0, color="0.88", zorder=0, lw=0) for _ in panel.spans])
-            handles = [ln for ln, s in zip(lines, panel.series) if s.label is not None]
             legend = None
             if panel.legend and handles:
                 kw = {"fontsize": 8, "ncol": panel.ncol}
@@ -569,6 +604,9 @@ class Canvas:
             for line, s in zip(lines, panel.series):
                 if s.z is not None:
                     line.set_data_3d(s.x, s.y, s.z)
+                elif hasattr(line, "set_verts"):  # a band
+                    x, lo, hi = band(s.x, s.y)
+                    line.set_verts([np.column_stack([np.r_[x, x[::-1]], np.r_[hi, lo[::-1]]])])
                 else:
                     line.set_data(*envelope(s.x, s.y))
             for rect, (lo, hi) in zip(spans, panel.spans):
@@ -588,12 +626,17 @@ class Canvas:
             if spec.projection == "3d":
                 self._limits_3d(ax, panel)
             else:
-                self._limits(ax, panel)
+                self._limits(ax, panel, lines)
         return self
 
     @staticmethod
-    def _limits(ax, panel: Panel) -> None:
+    def _limits(ax, panel: Panel, artists: list) -> None:
         ax.relim()
+        for art, s in zip(artists, panel.series):
+            if hasattr(art, "set_verts"):  # a band: its corners
+                finite = np.isfinite(s.y)
+                if finite.any():
+                    ax.update_datalim([[np.min(s.x), np.min(s.y[finite])], [np.max(s.x), np.max(s.y[finite])]])
         ax.set_autoscaley_on(True)
         ax.set_autoscalex_on(panel.xticks is None)
         ax.autoscale_view()
@@ -647,43 +690,23 @@ def draw(name: str, records: dict[str, FlightRecord], meta: PlotMeta, out_dir: s
     return render(build(name, records, meta), Path(out_dir) / f"{name}.png")
 
 
-def placeholder_record(duration_s: float, rate_hz: float = 100.0) -> FlightRecord:
-    """A record of the right shape (zeros, a time axis) to build and pre-draw figures before the flight ends."""
-    n = max(2, int(round(duration_s * rate_hz)))
-    widths = {"gain_k1": 6, "sigma": 6, "motor_speeds_rad_s": 4, "thrust_n": 0}
-    kwargs = {}
-    for f in fields(FlightRecord):
-        if f.name == "extra":
-            continue
-        if f.name == "t_s":
-            kwargs["t_s"] = np.arange(n) / rate_hz
-        else:
-            w = widths.get(f.name, 3)
-            kwargs[f.name] = np.zeros(n) if w == 0 else np.zeros((n, w))
-    return FlightRecord(**kwargs)
-
-
-def prepare(names: Sequence[str], labels: Sequence[str], meta: PlotMeta, duration_s: float,
-            rate_hz: float = 100.0) -> None:
-    """Build and draw ``names`` once on placeholder data for ``labels`` (axes, ticks, fonts ready), so drawing
-    the flight afterwards only sets the data."""
+def _warm_up() -> None:
+    """Load matplotlib and render one small figure (Agg, fonts, mathtext caches) before the data arrives."""
     _use_agg()
-    rec = placeholder_record(duration_s, rate_hz)
-    records = {label: rec for label in labels}
-    for name in names:
-        spec = build(name, records, meta)
-        canvas = _CANVASES[name] = Canvas(spec)
-        canvas.update(spec).draw()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(2, 1), dpi=DPI)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot([0.0, 1.0], [0.0, 1.0])
+    ax.set_title("ẑ3 ξ3 [m/s²] φ θ ψ τ ‖")
+    fig.canvas.draw()
 
 
-# --------------------------------------------------------------------------------------------- workers
-def _worker(conn, names: Sequence[str], labels: Sequence[str], meta: PlotMeta, duration_s: float) -> None:
-    """A drawing process: prepares its ``names``, then draws them for every ("plot", records, meta, out_dir)
-    it receives, answering ("done", path) per file and ("end", None) per request."""
-    try:
-        prepare(names, labels, meta, duration_s)
-    except Exception:  # a broken template is rebuilt from the real data below
-        pass
+def _serve(conn, names: Sequence[str]) -> None:
+    """Draw ``names`` for every ("plot", records, meta, out_dir, extra) received, answering ("done", path) per
+    file and ("end", None) per request; ("stop",) or a closed pipe ends it."""
     while True:
         try:
             msg = conn.recv()
@@ -702,37 +725,63 @@ def _worker(conn, names: Sequence[str], labels: Sequence[str], meta: PlotMeta, d
             conn.send(("error", traceback.format_exc()))
 
 
+def _worker(shares: list, fork: bool) -> None:
+    """A drawing process: warms matplotlib up, then (``fork``) forks one process per further (pipe, names)
+    share — they inherit the loaded matplotlib, so it is imported once — and serves the first share itself."""
+    _warm_up()
+    children = []
+    if fork:
+        for k, (conn, names) in enumerate(shares[1:], start=1):
+            pid = os.fork()
+            if pid == 0:
+                for j, (other, _) in enumerate(shares):
+                    if j != k:
+                        other.close()
+                _serve(conn, names)
+                os._exit(0)
+            children.append(pid)
+        for conn, _ in shares[1:]:
+            conn.close()
+    _serve(*shares[0])
+    for pid in children:
+        os.waitpid(pid, 0)
+
+
 def default_processes() -> int:
     """Two drawing processes with two or more cores, none (draw here) on one."""
     return 2 if (os.cpu_count() or 1) >= 2 else 0
 
 
 class PlotWorkers:
-    """Processes that draw the figures, started *before* a flight for the records it will produce (``labels``,
-    ``duration_s``): they load matplotlib and pre-draw their figures while it flies, on the other core.
+    """Processes that draw the figures, started *before* a flight: matplotlib loads while it flies (on the other
+    core), and when the records arrive each process draws its share of :data:`FIGURES` (:data:`SHARES`).
 
-    ``with PlotWorkers(["fxteso-asmc"], meta, 60.0) as w: ...fly...; paths = w.plot(records, out_dir, meta)``.
-    ``processes=0`` draws in this process. Linux forks (the workers inherit the imported modules); elsewhere
-    they are spawned.
+    ``with PlotWorkers() as w: ...fly...; paths = w.plot(records, out_dir, meta)``. ``processes=0`` draws in
+    this process. On Linux one process loads matplotlib and forks the others (imported once); elsewhere each is
+    spawned and loads it.
     """
 
-    def __init__(self, labels: Sequence[str], meta: PlotMeta, duration_s: float,
-                 processes: int | None = None) -> None:
+    def __init__(self, processes: int | None = None) -> None:
         self.processes = default_processes() if processes is None else max(0, int(processes))
         self.shares = [tuple(FIGURES)] if self.processes <= 1 else \
             [tuple(n for i, share in enumerate(SHARES) if i % self.processes == k for n in share)
              for k in range(self.processes)]
         self._conns: list = []
         self._procs: list = []
-        if self.processes:
-            ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-            for share in self.shares:
-                parent, child = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(child, share, tuple(labels), meta, duration_s), daemon=True)
-                proc.start()
-                child.close()
-                self._conns.append(parent)
-                self._procs.append(proc)
+        if not self.processes:
+            return
+        fork = sys.platform.startswith("linux")
+        ctx = multiprocessing.get_context("fork" if fork else "spawn")
+        pipes = [ctx.Pipe() for _ in self.shares]
+        self._conns = [parent for parent, _ in pipes]
+        children = [child for _, child in pipes]
+        groups = [list(zip(children, self.shares))] if fork else [[pair] for pair in zip(children, self.shares)]
+        for group in groups:
+            proc = ctx.Process(target=_worker, args=(group, fork), daemon=True)
+            proc.start()
+            self._procs.append(proc)
+        for child in children:
+            child.close()
 
     def plot(self, records: dict[str, FlightRecord], out_dir: str | Path, meta: PlotMeta,
              seed_runs: dict[str, list[dict]] | None = None,
@@ -743,30 +792,30 @@ class PlotWorkers:
         out.mkdir(parents=True, exist_ok=True)
         extra = [(rmse_by_seed, (seed_runs, meta), "rmse_by_seed.png")] if seed_runs else []
         paths: list[Path] = []
+
+        def done(path) -> None:
+            paths.append(Path(path))
+            if on_done:
+                on_done(paths[-1])
+
         if not self._conns:
             for name in FIGURES:
-                paths.append(draw(name, records, meta, out))
-                if on_done:
-                    on_done(paths[-1])
+                done(draw(name, records, meta, out))
             for spec_fn, args, filename in extra:
-                paths.append(render(spec_fn(*args), out / filename))
-                if on_done:
-                    on_done(paths[-1])
+                done(render(spec_fn(*args), out / filename))
         else:
-            for i, conn in enumerate(self._conns):
-                conn.send(("plot", records, meta, out, extra if i == len(self._conns) - 1 else []))
             from multiprocessing.connection import wait
 
-            open_conns = list(self._conns)
-            while open_conns:
-                for conn in wait(open_conns):
+            for i, conn in enumerate(self._conns):
+                conn.send(("plot", records, meta, out, extra if i == len(self._conns) - 1 else []))
+            pending = list(self._conns)
+            while pending:
+                for conn in wait(pending):
                     kind, value = conn.recv()
                     if kind == "done":
-                        paths.append(Path(value))
-                        if on_done:
-                            on_done(paths[-1])
+                        done(value)
                     elif kind == "end":
-                        open_conns.remove(conn)
+                        pending.remove(conn)
                     else:
                         raise RuntimeError(f"plotting failed in a worker:\n{value}")
         order = {f"{n}.png": i for i, n in enumerate([*FIGURES, "rmse_by_seed"])}
@@ -776,6 +825,7 @@ class PlotWorkers:
         for conn in self._conns:
             try:
                 conn.send(("stop",))
+                conn.close()
             except (OSError, ValueError):
                 pass
         for proc in self._procs:
@@ -795,12 +845,10 @@ def plot_flights(records: dict[str, FlightRecord], out_dir: str | Path, meta: Pl
                  processes: int | None = 0) -> list[Path]:
     """Every figure of :data:`FIGURES` for ``{label: record}`` in ``out_dir`` (here, or in ``processes``
     workers); returns the paths."""
-    meta = meta or PlotMeta()
-    first = next(iter(records.values()))
-    with PlotWorkers(list(records), meta, float(first.t_s[-1] - first.t_s[0]), processes) as workers:
-        return workers.plot(records, out_dir, meta)
+    with PlotWorkers(processes) as workers:
+        return workers.plot(records, out_dir, meta or PlotMeta())
 
 
 __all__ = ["FIGURES", "FigureSpec", "Panel", "Series", "PlotMeta", "PlotWorkers", "Canvas", "plot_flights",
-           "rmse_by_seed", "draw", "render", "prepare", "envelope", "moving_mean", "unwrap_yaw", "robust_ylim",
-           "placeholder_record", "default_processes"]
+           "rmse_by_seed", "build", "draw", "render", "envelope", "band", "moving_mean", "unwrap_yaw", "robust_ylim",
+           "default_processes"]

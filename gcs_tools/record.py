@@ -73,6 +73,7 @@ def run_record(args: argparse.Namespace) -> int:
     if session is None:
         return 1
     path = Path(args.file)
+    path.parent.mkdir(parents=True, exist_ok=True)
     with session:
         counts = record(session, path, vehicle_key(args.vehicle), args.duration)
     print(f"sitl record: {counts['samples']} samples, {counts['liveliness']} liveliness events -> {path}")
@@ -240,6 +241,7 @@ def run_plot(args: argparse.Namespace) -> int:
         print(f"sitl plot: error: no position, attitude or wind samples in {args.file}", file=sys.stderr)
         return 1
     out = Path(args.out) if args.out else path.with_suffix(".png")
+    out.parent.mkdir(parents=True, exist_ok=True)
     drawn = plot_record(data, out)
     note = f" ({bad} unreadable lines skipped)" if bad else ""
     print(f"sitl plot: {drawn} series from {len(data)} vehicle(s) -> {out}{note}")

@@ -146,9 +146,7 @@ def _meta(flight: Flight, note: str = ""):
 def _draw(records: dict, out_dir: Path, meta, seed_runs=None) -> list[Path]:
     from gcs_tools.plots import PlotWorkers
 
-    first = next(iter(records.values()))
-    duration = float(first.t_s[-1] - first.t_s[0]) if len(first) else 1.0
-    with PlotWorkers(list(records), meta, duration) as workers:
+    with PlotWorkers() as workers:
         return workers.plot(records, out_dir, meta, seed_runs=seed_runs)
 
 

@@ -1,16 +1,8 @@
 """`sitl arm | disarm | takeoff [ALT] | land | rtl | mode NAME` — fly the vehicle from the command line (pymavlink).
 
 Each sends one MAVLink command (COMMAND_LONG, retransmitted with a rising ``confirmation`` as the command
-protocol asks) and prints the vehicle's answer; ``--wait`` then follows the vehicle until the action is done
-(takeoff: altitude reached; land, rtl: landed and disarmed). ``--connect`` as in ``sitl mission``: by default
-``udpin:0.0.0.0:14550`` listens where the autopilot sends its QGroundControl stream. Exit status: 0 accepted
-(and done, with ``--wait``); 1 no vehicle heard, refused, or not done in ``--max-time``; 2 bad arguments.
-
-- ``takeoff [ALT]``: NAV_TAKEOFF with param7 = ALT metres above home (the reading of a MAV_AUTOPILOT_GENERIC
-  vehicle, as MAVSDK sends it; default: the vehicle's MIS_TAKEOFF_ALT); arms first when disarmed, as
-  QGroundControl's takeoff action does.
-- ``mode NAME``: DO_SET_MODE with PX4's main/sub mode (Hold, Takeoff, Mission, Return/RTL, Land; PX4 names
-  like AUTO.LOITER and MAVSDK names like ReturnToLaunch work too).
+protocol asks) and prints the vehicle's answer; ``--wait`` then follows the vehicle until the action is done.
+The description of each command is in :data:`DESCRIPTIONS`; :data:`COMMON` is what they share.
 """
 
 from __future__ import annotations
@@ -23,6 +15,28 @@ import time
 from autopilot.vehicle.commander import FORCE_MAGIC
 from autopilot.vehicle.modes import SELECTABLE_MODES, decode_custom_mode, mode_from_name
 from gcs_tools.mission_cmd import DEFAULT_CONNECT, Link, VehicleError, _command
+
+COMMON = """\
+--connect as in `sitl mission`: by default udpin:0.0.0.0:14550 listens where the autopilot sends its
+QGroundControl stream (or udpout:127.0.0.1:18570 to speak first). Exit status: 0 accepted (and done, with
+--wait); 1 no vehicle heard, refused, or not done within --max-time; 2 bad arguments."""
+
+DESCRIPTIONS = {
+    "arm": "Arm the vehicle (MAV_CMD_COMPONENT_ARM_DISARM, param1 = 1). The vehicle runs its pre-arm checks "
+           "(sensors, GPS, battery, mode) and says why it refuses; --force skips them (param2 = 21196).",
+    "disarm": "Disarm the vehicle (MAV_CMD_COMPONENT_ARM_DISARM, param1 = 0). Refused in the air unless --force: "
+              "then the motors stop where it is.",
+    "takeoff": "Take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF, param7 = ALT, as MAVSDK sends it to a "
+               "MAV_AUTOPILOT_GENERIC vehicle; default: the vehicle's MIS_TAKEOFF_ALT), arming first when "
+               "disarmed as QGroundControl's takeoff action does. --wait: until the climb is done and the "
+               "vehicle holds.",
+    "land": "Land where the vehicle is (MAV_CMD_NAV_LAND). --wait: until it has landed and disarmed.",
+    "rtl": "Return to launch: climb to the return altitude, fly home, land (MAV_CMD_NAV_RETURN_TO_LAUNCH). "
+           "--wait: until it has landed and disarmed.",
+    "mode": "Set the flight mode (MAV_CMD_DO_SET_MODE with PX4's main/sub mode): Hold, Takeoff, Mission, "
+            "Return (RTL), Land; PX4 names such as AUTO.LOITER and MAVSDK names such as ReturnToLaunch work "
+            "too.",
+}
 
 NAN = math.nan
 CUSTOM_MODE_ENABLED = 1  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -178,22 +192,19 @@ def register(sub) -> None:
     waiting = argparse.ArgumentParser(add_help=False)
     waiting.add_argument("--wait", action="store_true", help="follow the vehicle until the action is done")
     waiting.add_argument("--max-time", type=float, default=300.0, metavar="S", help="give up waiting after S")
-    fmt = argparse.RawDescriptionHelpFormatter
-    p = sub.add_parser("arm", parents=[common], help="arm the vehicle (pre-arm checks)", description=__doc__,
-                       formatter_class=fmt)
+    def parser(name: str, parents: list, help_text: str):
+        return sub.add_parser(name, parents=parents, help=help_text, description=DESCRIPTIONS[name], epilog=COMMON)
+
+    p = parser("arm", [common], "arm the vehicle (pre-arm checks)")
     p.add_argument("--force", action="store_true", help="skip the pre-arm checks (param2 = 21196)")
-    p = sub.add_parser("disarm", parents=[common], help="disarm (on the ground; --force: in the air too)",
-                       description=__doc__, formatter_class=fmt)
+    p = parser("disarm", [common], "disarm (on the ground; --force: in the air too)")
     p.add_argument("--force", action="store_true", help="disarm even in the air: the motors stop")
-    p = sub.add_parser("takeoff", parents=[common, waiting], help="arm if needed and take off to ALT m",
-                       description=__doc__, formatter_class=fmt)
+    p = parser("takeoff", [common, waiting], "arm if needed and take off to ALT m")
     p.add_argument("altitude", nargs="?", type=float, metavar="ALT",
                    help="metres above home (default: the vehicle's MIS_TAKEOFF_ALT)")
-    sub.add_parser("land", parents=[common, waiting], help="land here", description=__doc__, formatter_class=fmt)
-    sub.add_parser("rtl", parents=[common, waiting], help="return to launch and land", description=__doc__,
-                   formatter_class=fmt)
-    p = sub.add_parser("mode", parents=[common], help="set the flight mode", description=__doc__,
-                       formatter_class=fmt)
+    parser("land", [common, waiting], "land here")
+    parser("rtl", [common, waiting], "return to launch and land")
+    p = parser("mode", [common], "set the flight mode")
     p.add_argument("name", metavar="NAME", help=f"one of {MODE_NAMES} (or PX4 names: AUTO.LOITER, AUTO.RTL, ...)")
     for name in COMMANDS:
         sub.choices[name].set_defaults(func=run)

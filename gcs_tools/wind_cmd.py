@@ -104,8 +104,10 @@ def run(args: argparse.Namespace) -> int:
     if n < 2:
         raise ConfigError(f"duration: gives {n} sample(s) at {rate:g} Hz; need at least 2 (got {args.duration})")
     out = Path(args.out)
-    if not out.parent.is_dir():
-        raise ConfigError(f"out: directory {str(out.parent)!r} does not exist")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"out: cannot create {str(out.parent)!r}: {exc.strerror or exc}") from None
 
     dt = 1.0 / rate
     turbulence = VonKarmanTurbulence(params, np.random.default_rng(seed), dt)

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
 
 from autopilot.timing import TickTimer, distribution, period_errors
 from gcs_tools.cli import main as sitl_main
-from gcs_tools.latency import latency_report
+from gcs_tools.latency import TARGETS, latency_report
 
 
 def _percentile_by_hand(values, q):
@@ -108,6 +109,12 @@ def test_sitl_latency_command_flies_in_real_time_and_writes_its_report(tmp_path,
     assert report["compute_ms"]["p50"] < report["rtt_ms"]["p50"]  # the round trip contains the compute
     assert (out / "latency.png").stat().st_size > 10_000
     printed = capsys.readouterr().out
-    assert '"deadline_misses"' in printed and "rtt_ms" in printed
+    assert '"deadline_misses"' not in printed  # a summary, not raw JSON
+    for what, *_ in TARGETS:  # every README target, measured, with its verdict
+        assert re.search(rf"{re.escape(what)}\s+\S+.*\s(ok|MISSED)$", printed, re.M), what
+    assert re.search(r"^\d of 4 targets met", printed, re.M)
+    assert [t["what"] for t in report["targets"]] == [t[0] for t in TARGETS]
+    assert sitl_main(["latency", "--duration", "0.5", "--out", str(tmp_path / "lat2"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ticks"] == 50
     plant = json.loads((out / "plant_summary.json").read_text())
     assert plant["mode"] != "lockstep"

@@ -57,7 +57,7 @@ VEHICLE = textwrap.dedent("""
     while True:
         t = 0.01 * k
         meas = Measurement(t, pos, euler)
-        for topic, build in (("position", lambda: schema.position(t, meas)),
+        for topic, build in (("position", lambda: schema.position(t, meas)), ("state", lambda: schema.state(t, diag)),
                              ("attitude", lambda: schema.attitude(t, meas, diag)),
                              ("estimator", lambda: schema.estimator(t, diag, "fxteso")),
                              ("wind", lambda: schema.wind(t, diag, VehicleModel())),
@@ -117,7 +117,14 @@ def test_monitor_once_prints_the_live_vehicles(vehicles, sitl):
     endpoint = f"tcp/127.0.0.1:{port}"
     vehicles(endpoint, "alpha")
     vehicles(endpoint, "bravo", "connect")  # joins alpha's session as a peer
-    out = sitl("monitor", "--once", "--connect", endpoint)
+    compact = sitl("monitor", "--once", "--connect", endpoint)
+    assert compact.returncode == 0, compact.stderr
+    assert max(len(line) for line in compact.stdout.splitlines()) <= 80, compact.stdout
+    rows = {line.split()[0]: line for line in compact.stdout.splitlines() if re.match(r"\s*(alpha|bravo)\s", line)}
+    assert set(rows) == {"alpha", "bravo"}, compact.stdout
+    for row in rows.values():  # mode, altitude (not D), speed, heading
+        assert re.search(r"MISSION armed\s+3\.75\s+0\.0\s+90\s", row), row
+    out = sitl("monitor", "--once", "--connect", endpoint, "--wide")
     assert out.returncode == 0, out.stderr
     rows = {line.split()[0]: line for line in out.stdout.splitlines() if re.match(r"\s*(alpha|bravo)\s", line)}
     assert set(rows) == {"alpha", "bravo"}, out.stdout

@@ -1,6 +1,7 @@
 """The figures (gcs_tools.plots): what each draws is checked on its spec (pure numpy), and the drawing on real
 PNGs — a reused figure draws the same pixels as a fresh one, the worker processes the same as this one."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -86,16 +87,26 @@ def _pixels(path):
 
 def test_a_reused_figure_draws_the_same_pixels_as_a_fresh_one(record, tmp_path):
     meta = plots.PlotMeta(seed=0)
-    plots.prepare(["controls"], ["fxteso-asmc"], meta, DURATION_S)  # built and drawn on placeholder data
+    other = dataclasses.replace(record, thrust_n=record.thrust_n * 1.5, torque_nm=-record.torque_nm)
+    plots.draw("controls", {"fxteso-asmc": other}, meta, tmp_path)  # built and drawn on other data first
     reused = plots.draw("controls", {"fxteso-asmc": record}, meta, tmp_path)
     plots._CANVASES.clear()
     fresh = plots.render(plots.build("controls", {"fxteso-asmc": record}, meta), tmp_path / "fresh.png")
     assert np.array_equal(_pixels(reused), _pixels(fresh))
 
 
+def test_a_dense_noise_band_is_drawn_as_the_band_a_dense_line_fills():
+    t = np.arange(6000) * 0.01
+    noisy = np.random.default_rng(2).normal(size=t.size)
+    x, lo, hi = plots.band(t, noisy)
+    assert len(x) == plots.BAND_COLUMNS and np.all(lo <= hi) and lo.min() == noisy.min() and hi.max() == noisy.max()
+    assert plots.band(t, np.sin(t)) is None  # a smooth curve stays a line
+    assert plots.band(t[:1500], noisy[:1500]) is None  # fewer than two samples a column: a line
+
+
 def test_workers_draw_every_figure_and_the_same_as_this_process(record, tmp_path):
     meta = plots.PlotMeta(seed=0, mean_wind_ned_mps=(-8.0, 10.0, 6.0))
-    with plots.PlotWorkers(["fxteso-asmc"], meta, DURATION_S, processes=2) as workers:
+    with plots.PlotWorkers(processes=2) as workers:
         done = []
         paths = workers.plot({"fxteso-asmc": record}, tmp_path / "workers", meta, on_done=done.append)
     assert [p.name for p in paths] == [f"{n}.png" for n in plots.FIGURES] and len(done) == len(plots.FIGURES)

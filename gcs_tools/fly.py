@@ -214,9 +214,10 @@ def _wrote(console: Console, path: Path, what: str) -> None:
 def run(args) -> int:
     t_start = time.perf_counter()
     _check(args)
-    controllers = _controllers(args.controller, "")
-    # a bad file or environment value is refused before anything flies (one the flags override is not used)
-    plant_cfg, ap_cfg = _configs(args, controllers[0] or None, args.seed)
+    # a bad flag, file or environment value is refused before anything flies; one that a flag overrides is
+    # not used (--controller all overrides controller.name too)
+    flag = _controllers(args.controller, "")[0] if args.controller is not None else None
+    plant_cfg, ap_cfg = _configs(args, flag, args.seed)
     controllers = _controllers(args.controller, ap_cfg.controller.name)
     seeds = _seeds(args, plant_cfg.sim.seed)
     out = Path(args.out)

@@ -486,26 +486,27 @@ def rmse_by_seed(runs: dict[str, list[dict]], meta: PlotMeta) -> FigureSpec:
     for k, axis in enumerate(AXES):
         series = []
         for j, label in enumerate(labels):
-            c = color(label, j)
             v = np.array([m["position"][axis]["rmse"] for m in runs[label]])
             jitter = np.linspace(-0.12, 0.12, len(v)) if len(v) > 1 else np.zeros(1)
-            series.append(_line(j + jitter, v, "one seed" if j == 0 and k == 2 else None, color=c, marker="o",
-                                ms=4, ls="none", alpha=0.75))
+            series.append(_line(j + jitter, v, None, color=color(label, j), marker="o", ms=4, ls="none", alpha=0.75))
             mean, sd = float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
             series.append(_line([j + 0.3, j + 0.3], [mean - sd, mean + sd], None, color="k", lw=1.2))
-            series.append(_line([j + 0.3], [mean], "mean ± sd" if j == 0 and k == 2 else None, color="k", marker="_",
-                                ms=14, mew=2, ls="none"))
+            series.append(_line([j + 0.3], [mean], None, color="k", marker="_", ms=14, mew=2, ls="none"))
             paper = PAPER_TABLE1.get(label, {}).get("position", {}).get(axis, {}).get("rmse")
             if paper is not None:
-                series.append(_line([j], [paper], "paper Table 1" if j == 0 and k == 2 else None, color="tab:red",
-                                    marker="D", ms=8, mfc="none", mew=1.6, ls="none"))
+                series.append(_line([j], [paper], None, color="tab:red", marker="D", ms=8, mfc="none", mew=1.6,
+                                    ls="none"))
+        if k == 2:  # the legend, once, beside the last panel
+            series += [_line([], [], "one seed", color="0.45", marker="o", ms=4, ls="none"),
+                       _line([], [], "mean ± sd", color="k", marker="_", ms=14, mew=2, ls="-", lw=1.2),
+                       _line([], [], "paper Table 1", color="tab:red", marker="D", ms=8, mfc="none", mew=1.6,
+                             ls="none")]
         panels.append(Panel(series, ylabel="position RMSE [m]" if k == 0 else "", title=AXIS_NAMES[k],
-                            legend="upper right" if k == 2 else None,
-                            xticks=(tuple(range(len(labels))), tuple(labels))))
+                            legend="outside" if k == 2 else None, xticks=(tuple(range(len(labels))), tuple(labels))))
     n = len(next(iter(runs.values())))
     seeds = f" ({meta.seeds[0]}–{meta.seeds[-1]})" if meta.seeds else ""
     return FigureSpec("rmse_by_seed", f"Position RMSE over {n} seeds{seeds}, per controller and axis", "paper Table 1",
-                      (11.0, 4.8), (1, 3), panels, adjust={"left": 0.07, "right": 0.98, "bottom": 0.12, "top": 0.86,
+                      (12.0, 4.8), (1, 3), panels, adjust={"left": 0.06, "right": 0.86, "bottom": 0.12, "top": 0.86,
                                                            "wspace": 0.25})
 
 

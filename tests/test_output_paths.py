@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from hand_flight import fly_by_hand
+
 SITL = [sys.executable, "-m", "gcs_tools.cli"]
 TWO_PROCESS_LOGS = ("plant.csv", "autopilot.csv", "plant_timing.csv", "autopilot_timing.csv", "plant.log",
                     "autopilot.log")
@@ -57,21 +59,7 @@ def test_sitl_latency_with_a_relative_out_writes_its_report_there(tmp_path):
 
 
 def test_hand_started_processes_and_sitl_up_take_relative_log_dirs(tmp_path):
-    from gcs_tools.launch import PLANT_READY, kill_group, spawn_logged, terminate, wait_ready
-
-    plant = spawn_logged(["-m", "sitl_plant", "--host", "127.0.0.1", "--port", "0", "--lockstep", "--duration", "1",
-                          "--log-dir", "runs/hand"], tmp_path / "plant.out", cwd=tmp_path)
-    autopilot = None
-    try:
-        port = wait_ready(plant, tmp_path / "plant.out", PLANT_READY, "sitl-plant").group(2)
-        autopilot = spawn_logged(["-m", "autopilot", "--plant", f"127.0.0.1:{port}", "--scenario", "paper",
-                                  "--no-gcs", "--no-zenoh", "--log-dir", "runs/hand"], tmp_path / "autopilot.out",
-                                 cwd=tmp_path)
-        assert plant.wait(60) == 0
-        assert terminate(autopilot) == 0
-    finally:
-        kill_group(autopilot)
-        kill_group(plant)
+    fly_by_hand(tmp_path, "runs/hand", 1.0)
     for name in ("plant.csv", "autopilot.csv", "plant_summary.json", "autopilot_summary.json"):
         assert (tmp_path / "runs/hand" / name).is_file(), name
     sitl(tmp_path, "up", "--plant-port", "0", "--gcs-port", "0", "--gcs-output", "127.0.0.1:9", "--zenoh-listen",

@@ -72,10 +72,10 @@ def test_seed_chart_marks_table1_for_every_controller_the_paper_has():
             for c in ("fxteso-asmc", "neso-asmc", "asmc-nodc")}
     spec = plots.rmse_by_seed(runs, plots.PlotMeta(seeds=(0, 1, 2, 3)))
     for panel, axis in zip(spec.panels, "xyz"):
-        diamonds = [s for s in panel.series if s.style.get("marker") == "D"]
+        diamonds = [s for s in panel.series if s.style.get("marker") == "D" and len(s.y)]
         assert sorted(float(s.y[0]) for s in diamonds) == sorted(PAPER_TABLE1[c]["position"][axis]["rmse"]
                                                                   for c in runs)
-        points = [s for s in panel.series if s.style.get("marker") == "o"]
+        points = [s for s in panel.series if s.style.get("marker") == "o" and len(s.y)]
         assert [len(s.y) for s in points] == [4, 4, 4]
 
 

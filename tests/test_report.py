@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs_tools.launch import PLANT_READY, kill_group, spawn_logged, terminate, wait_ready
+from hand_flight import fly_by_hand
 from gcs_tools.plots import FIGURES
 
 SITL = [sys.executable, "-m", "gcs_tools.cli"]
@@ -65,18 +65,7 @@ def test_report_of_two_process_logs_alone_matches_what_sitl_fly_computed(tmp_pat
 
 
 def test_report_and_plot_of_hand_started_processes(tmp_path):
-    plant = spawn_logged(["-m", "sitl_plant", "--host", "127.0.0.1", "--port", "0", "--lockstep", "--duration", "4",
-                          "--log-dir", "hand"], tmp_path / "plant.out", cwd=tmp_path)
-    autopilot = None
-    try:
-        port = wait_ready(plant, tmp_path / "plant.out", PLANT_READY, "sitl-plant").group(2)
-        autopilot = spawn_logged(["-m", "autopilot", "--plant", f"127.0.0.1:{port}", "--scenario", "paper",
-                                  "--no-gcs", "--no-zenoh", "--log-dir", "hand"], tmp_path / "ap.out", cwd=tmp_path)
-        assert plant.wait(60) == 0
-        terminate(autopilot)
-    finally:
-        kill_group(autopilot)
-        kill_group(plant)
+    fly_by_hand(tmp_path, "hand", 4.0)
     out = ok(sitl(tmp_path, "report", "hand"))
     m = json.loads((tmp_path / "hand" / "report" / "metrics.json").read_text())
     assert m["controller"] == "fxteso-asmc" and m["ticks"] >= 390

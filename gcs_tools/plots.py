@@ -8,15 +8,15 @@ file                  paper            draws
 ===================== ================ ==============================================================
 top_view.png          Fig. 5a, 8a      north–east path vs reference, start/end marked, legend beside it
 trajectory_3d.png     —                3-D path (east, north, altitude) vs reference
-position_tracking.png Fig. 5b–d, 8b–d  x, y, altitude vs reference; right: a zoomed 4 s steady-state window
-tracking_error.png    Table 1          position error per axis in cm, RMSE of the run and after 10 s
-attitude.png          Fig. 6a–b, 8e–f, roll, pitch, yaw (unwrapped on every trace) vs desired, degrees, and the
-                      9a               attitude errors; right: a zoomed 4 s window with the estimate ẑ1
-controls.png          Fig. 6d, 9c–d    thrust and torques: every tick (light) + 0.5 s mean and rms; right: 5 s
-adaptive_gains.png    Fig. 6c, 9b      adaptive gains K1 (ζ1 for NESO-ASMC) of all six channels, with units
+position_tracking.png Fig. 5b–d, 8b–d, x, y, altitude vs reference; the tracking error in cm with its RMSE;
+                      Table 1          the error zoomed to a 4 s steady-state window
+attitude.png          Fig. 6a–b, 8e–f, roll, pitch, yaw (unwrapped on every trace) vs desired, degrees; the
+                      9a               attitude errors
+controls.png          Fig. 6d, 9c–d    thrust and torques: every tick (light) + 0.5 s mean, rms; 5 s zoom
+adaptive_gains.png    Fig. 6c, 9b      adaptive gains K1 (ζ1 for NESO-ASMC) of the six channels, with units
 disturbance.png       Fig. 7           true total disturbance ξ3 vs its estimate ẑ3 per axis; right: the error
-position_estimate.png Table 1, Fig. 4  estimate − truth per axis in mm, beside the sensor noise
-wind.png              Fig. 3           wind at the vehicle per axis, mean (and configured mean) shown
+position_estimate.png Table 1, Fig. 4  estimate − truth per axis in mm, over the sensor noise
+wind.png              Fig. 3           wind at the vehicle per axis, its mean and the configured mean
 rmse_by_seed.png      Table 1          multi-seed runs: position RMSE per axis and controller over the seeds
 ===================== ================ ==============================================================
 
@@ -24,12 +24,12 @@ Every figure is a pure function ``records, meta -> FigureSpec`` (panels of serie
 only); :class:`Canvas` turns a spec into a matplotlib figure, and takes the next spec of the same layout
 without being rebuilt (:func:`render` keeps one per figure name in each process).
 
-Speed (``sitl fly`` draws ten figures after a flight of about a second): :class:`PlotWorkers` are started
+Speed (``sitl fly`` draws nine figures after a flight of about a second): :class:`PlotWorkers` are started
 before the flight, load matplotlib while it flies and then draw their share of the figures in parallel;
 layouts are fixed (no tight_layout pass); long series are drawn as a min/max envelope per pixel column
 (:func:`envelope`), and a dense noise band as one filled band (:func:`band`) instead of thousands of
-zigzags; PNGs are written at zlib level 1. What remains is matplotlib's own cost per axes (~20 ms on an idle
-core for ticks, labels and the frame), about 45 axes in all.
+zigzags; PNGs are written at zlib level 1. What remains is matplotlib's own cost per axes (ticks, labels,
+frame: ~20 ms on an idle core, ~45 ms on a busy one), which is why related signals share a panel (29 axes).
 """
 
 from __future__ import annotations
@@ -274,151 +274,148 @@ def trajectory_3d(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpe
                       projection="3d", adjust={"left": 0.0, "right": 0.96, "bottom": 0.03, "top": 0.95})
 
 
+AXIS_STYLES = ("-", "--", ":")  # x, y, z (or φ, θ, ψ) when several controllers share a panel
+AXIS_COLORS = ("tab:blue", "tab:orange", "tab:green")  # x, y, z (or φ, θ, ψ) for one flight
+
+
+def _per_axis(records: dict[str, FlightRecord], t_of, values_of, names: Sequence[str], unit: str,
+              digits: int = 1, lw: float = 0.8, window: tuple[float, float] | None = None) -> list[Series]:
+    """Three signals per flight in one panel: one flight in three colours, each named with its rms; several
+    flights one colour each, x/y/z as solid/dashed/dotted, one legend entry per flight with the three rms."""
+    series = []
+    single = len(records) == 1
+    for label, rec, c in _items(records):
+        t, v = t_of(rec), values_of(rec)
+        keep = np.ones(len(t), bool) if window is None else _in(t, *window)
+        rms_text = "/".join(f"{rms(v[:, i]):.{digits}f}" for i in range(3))
+        for i in range(3):
+            if single:
+                text = f"{names[i]}: rms {rms(v[:, i]):.{digits}f} {unit}" if window is None else None
+                series.append(_line(t[keep], v[keep, i], text, color=AXIS_COLORS[i], lw=lw))
+            else:
+                text = f"{label}: rms {rms_text} {unit}" if i == 0 and window is None else None
+                series.append(_line(t[keep], v[keep, i], text, color=c, lw=lw, ls=AXIS_STYLES[i]))
+    return series
+
+
+def _styles_note(records: dict, names: Sequence[str]) -> str:
+    return "" if len(records) == 1 else f"{names[0]} solid, {names[1]} dashed, {names[2]} dotted"
+
+
 def position_tracking(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    """x, y, altitude against eq 78; the tracking error in cm with its RMSE; the error zoomed to a 4 s
+    steady-state window (shaded above)."""
     first = next(iter(records.values()))
     lo, hi = _window(first.t_s, ZOOM_S)
-    zoom = _in(first.t_s, lo, hi)
     panels = []
     for i in range(3):
         sign = -1.0 if i == 2 else 1.0
-        full = [_line(first.t_s, sign * first.position_ref[:, i], "reference", **REF)]
-        part = [_line(first.t_s[zoom], sign * first.position_ref[zoom, i], None, **REF)]
-        for label, rec, c in _items(records):
-            z = _in(rec.t_s, lo, hi)
-            full.append(_line(rec.t_s, sign * rec.position_true[:, i], label, color=c, lw=1.0))
-            part.append(_line(rec.t_s[z], sign * rec.position_true[z, i], None, color=c, lw=1.3))
-        panels.append(Panel(full, ylabel=f"{AXIS_NAMES[i]} [m]", spans=((lo, hi),),
-                            legend="upper right" if i == 0 else None, xlabel="t [s]" if i == 2 else ""))
-        panels.append(Panel(part, legend=None, title=f"zoom {lo:.0f}–{hi:.0f} s (shaded)" if i == 0 else "",
-                            xlabel="t [s]" if i == 2 else ""))
+        series = [_line(first.t_s, sign * first.position_ref[:, i], "reference (eq 78)", **REF)]
+        series += [_line(rec.t_s, sign * rec.position_true[:, i], label, color=c, lw=1.0)
+                   for label, rec, c in _items(records)]
+        panels.append(Panel(series, ylabel=f"{AXIS_NAMES[i]} [m]", spans=((lo, hi),),
+                            legend="upper right" if i == 0 else None, ncol=len(records) + 1))
+    error_cm = lambda rec: 100.0 * (rec.position_true - rec.position_ref) * np.array([1.0, 1.0, -1.0])
+    names = ("x", "y", "altitude")
+    errors = _per_axis(records, lambda r: r.t_s, error_cm, names, "cm")
+    ylim, note = robust_ylim(first.t_s, [s.y for s in errors], after_s=5.0, unit=" cm")
+    panels.append(Panel(errors + [_line(first.t_s[[0, -1]], [0.0, 0.0], None, color="k", lw=0.6)],
+                        ylabel="error [cm]", spans=((lo, hi),), ylim=ylim, note=note, ncol=3,
+                        title="tracking error = flown − reference (Table 1)" + (f"; {_styles_note(records, names)}"
+                                                                               if len(records) > 1 else "")))
+    zoom = _per_axis(records, lambda r: r.t_s, error_cm, names, "cm", lw=1.1, window=(lo, hi))
+    panels.append(Panel(zoom, ylabel="error [cm]", legend=None, xlabel="t [s]",
+                        title=f"zoom: the error over {lo:.0f}–{hi:.0f} s, steady state"))
     return FigureSpec("position_tracking", _title("Position tracking", records, meta), "paper Fig. 5b–d, 8b–d",
-                      (11.0, 8.0), (3, 2), panels, width_ratios=(2.2, 1.0),
-                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.07, "top": 0.93, "hspace": 0.25,
-                              "wspace": 0.16})
-
-
-def tracking_error(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
-    first = next(iter(records.values()))
-    lo, hi = _window(first.t_s, ZOOM_S)
-    panels = []
-    for i in range(3):
-        sign = -1.0 if i == 2 else 1.0
-        series, values = [], []
-        for label, rec, c in _items(records):
-            e_cm = 100.0 * sign * (rec.position_true[:, i] - rec.position_ref[:, i])
-            steady = rec.t_s >= rec.t_s[0] + STEADY_AFTER_S
-            text = f"{label}: RMSE {rms(e_cm):.1f} cm"
-            if steady.any():
-                text += f", after {STEADY_AFTER_S:g} s {rms(e_cm[steady]):.1f} cm"
-            series.append(_line(rec.t_s, e_cm, text, color=c, lw=0.9))
-            values.append(e_cm)
-        series.append(_line(first.t_s[[0, -1]], [0.0, 0.0], None, color="k", lw=0.6))
-        ylim, note = robust_ylim(first.t_s, values, after_s=5.0, unit=" cm")
-        panels.append(Panel(series, ylabel=f"{AXIS_NAMES[i]} error [cm]", spans=((lo, hi),), ylim=ylim, note=note,
-                            xlabel="t [s]    error = flown − reference; shaded: the zoom of position_tracking.png"
-                            if i == 2 else ""))
-    return FigureSpec("tracking_error", _title("Position tracking error", records, meta), "Table 1: position",
-                      (10.0, 7.5), (3, 1), panels, sharex=True,
-                      adjust={"left": 0.09, "right": 0.98, "bottom": 0.08, "top": 0.93, "hspace": 0.12})
+                      (10.0, 11.0), (5, 1), panels,
+                      adjust={"left": 0.09, "right": 0.98, "bottom": 0.05, "top": 0.94, "hspace": 0.32})
 
 
 def attitude(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
-    """One flight: true, desired (and, zoomed, the estimate ẑ1) per angle, and the three attitude errors.
-    Several: the true angles per controller (desired only in the zoom) and each one's tilt error."""
+    """Roll, pitch, yaw (unwrapped on every trace) against the desired attitude; the attitude errors."""
     first = next(iter(records.values()))
-    lo, hi = _window(first.t_s, ZOOM_S)
     single = len(records) == 1
     names = ("roll φ [°]", "pitch θ [°]", "yaw ψ, unwrapped [°]")
-    full: list[list[Series]] = [[] for _ in range(4)]
-    part: list[list[Series]] = [[] for _ in range(4)]
+    full: list[list[Series]] = [[] for _ in range(3)]
     for label, rec, c in _items(records):
         true, ref = np.degrees(unwrap_yaw(rec.euler_true)), np.degrees(unwrap_yaw(rec.euler_ref))
-        est = np.degrees(unwrap_yaw(rec.euler_est))
-        err = wrap_deg(true - ref)
-        z = _in(rec.t_s, lo, hi)
         for i in range(3):
             if single:
                 full[i].append(_line(rec.t_s, ref[:, i], "desired", color="k", lw=0.8, ls="--"))
             full[i].append(_line(rec.t_s, true[:, i], "true" if single else label, color=c, lw=0.9))
-            part[i].append(_line(rec.t_s[z], ref[z, i], "desired" if single else None, color="k" if single else c,
-                                 lw=1.0, ls="--"))
-            part[i].append(_line(rec.t_s[z], true[z, i], "true" if single else None, color=c, lw=1.2))
-            if single:
-                part[i].append(_line(rec.t_s[z], est[z, i], "estimate ẑ1", color="tab:red", lw=1.0, ls=":"))
-        if single:
-            for i, (name, ci) in enumerate((("φ − φd", "tab:blue"), ("θ − θd", "tab:orange"), ("ψ − ψd", "tab:green"))):
-                full[3].append(_line(rec.t_s, err[:, i], f"{name}: rms {rms(err[:, i]):.2f}°", color=ci, lw=0.7))
-                part[3].append(_line(rec.t_s[z], err[z, i], None, color=ci, lw=1.0))
-        else:
-            tilt = np.hypot(err[:, 0], err[:, 1])
-            full[3].append(_line(rec.t_s, tilt, f"{label}: rms {rms(tilt):.2f}°", color=c, lw=0.7))
-            part[3].append(_line(rec.t_s[z], tilt[z], None, color=c, lw=1.0))
-    error_name = "attitude error [°]" if single else "tilt error |(φ−φd, θ−θd)| [°]"
-    ylim, note = robust_ylim(first.t_s, [s.y for s in full[3]], q=0.1, unit="°")
-    panels = []
-    for i in range(4):
-        panels.append(Panel(full[i], ylabel=names[i] if i < 3 else error_name, spans=((lo, hi),),
-                            legend="upper left" if i in (0, 3) else None, ncol=3, ylim=ylim if i == 3 else None,
-                            note=note if i == 3 else "", xlabel="t [s]" if i == 3 else ""))
-        panels.append(Panel(part[i], legend="upper left" if i == 0 and single else None, ncol=3,
-                            title=f"zoom {lo:.0f}–{hi:.0f} s" + ("" if single else ", dashed: desired")
-                            if i == 0 else "", ylim=ylim if i == 3 else None, xlabel="t [s]" if i == 3 else ""))
-    return FigureSpec("attitude", _title("Attitude", records, meta), "paper Fig. 6a–b, 8e–f, 9a", (12.0, 9.5),
-                      (4, 2), panels, width_ratios=(2.2, 1.0),
-                      adjust={"left": 0.07, "right": 0.98, "bottom": 0.06, "top": 0.93, "hspace": 0.22,
-                              "wspace": 0.14})
+    def error_deg(rec):
+        return wrap_deg(np.degrees(unwrap_yaw(rec.euler_true)) - np.degrees(unwrap_yaw(rec.euler_ref)))
+
+    if single:
+        errors = _per_axis(records, lambda r: r.t_s, error_deg, ("φ − φd", "θ − θd", "ψ − ψd"), "°", digits=2, lw=0.7)
+        error_name, error_title = "attitude error [°]", "true − desired"
+    else:  # nine noisy traces would be unreadable: each controller's tilt error
+        errors = []
+        for label, rec, c in _items(records):
+            tilt = np.hypot(*error_deg(rec)[:, :2].T)
+            errors.append(_line(rec.t_s, tilt, f"{label}: rms {rms(tilt):.2f}°", color=c, lw=0.7))
+        error_name, error_title = "tilt error [°]", "tilt error |(φ − φd, θ − θd)|"
+    ylim, note = robust_ylim(first.t_s, [s.y for s in errors], q=0.1, unit="°")
+    panels = [Panel(full[i], ylabel=names[i], legend="upper left" if i == 0 else None, ncol=3) for i in range(3)]
+    panels.append(Panel(errors, ylabel=error_name, legend="upper left", ncol=3, ylim=ylim, note=note,
+                        xlabel="t [s]", title=error_title))
+    return FigureSpec("attitude", _title("Attitude", records, meta), "paper Fig. 6a–b, 8e–f, 9a", (10.0, 9.0),
+                      (4, 1), panels, sharex=True,
+                      adjust={"left": 0.09, "right": 0.98, "bottom": 0.06, "top": 0.93, "hspace": 0.18})
 
 
 def controls(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    """Thrust and torques: every tick (light) and a 0.5 s moving mean, rms in the legend; the torques of a
+    5 s window, every tick."""
     first = next(iter(records.values()))
     lo, hi = _window(first.t_s, ZOOM_CONTROLS_S)
     names = ("thrust T [N]", "roll torque τφ [N m]", "pitch torque τθ [N m]", "yaw torque τψ [N m]")
     full: list[list[Series]] = [[] for _ in range(4)]
-    part: list[list[Series]] = [[] for _ in range(4)]
     raw: list[list[np.ndarray]] = [[] for _ in range(4)]
     for label, rec, c in _items(records):
         signals = np.column_stack([rec.thrust_n, rec.torque_nm])
         n_smooth = max(1, int(round(SMOOTH_S * _rate_hz(rec.t_s))))
-        z = _in(rec.t_s, lo, hi)
         for i in range(4):
             y = signals[:, i]
             full[i].append(_line(rec.t_s, y, None, color=c, lw=0.5, alpha=0.35))
             full[i].append(_line(rec.t_s, moving_mean(y, n_smooth), f"{label}: rms {rms(y):.3g}", color=c, lw=1.3))
-            part[i].append(_line(rec.t_s[z], y[z], None, color=c, lw=0.8))
             raw[i].append(y)
     panels = []
     for i in range(4):
         ylim, note = robust_ylim(first.t_s, raw[i], q=0.05, unit=" N" if i == 0 else " N m")
         panels.append(Panel(full[i], ylabel=names[i], spans=((lo, hi),), ylim=ylim, note=note,
-                            title="light: every 10 ms tick; dark: 0.5 s moving mean" if i == 0 else "",
-                            xlabel="t [s]" if i == 3 else ""))
-        panels.append(Panel(part[i], legend=None, title=f"zoom {lo:.0f}–{hi:.0f} s, every tick" if i == 0 else "",
-                            xlabel="t [s]" if i == 3 else ""))
-    return FigureSpec("controls", _title("Control inputs", records, meta), "paper Fig. 6d, 9c–d", (12.0, 9.0), (4, 2),
-                      panels, width_ratios=(2.2, 1.0),
-                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.06, "top": 0.93, "hspace": 0.25,
-                              "wspace": 0.16})
+                            title="light: every 10 ms tick; dark: 0.5 s moving mean" if i == 0 else ""))
+    zoom = _per_axis(records, lambda r: r.t_s, lambda r: r.torque_nm, ("τφ", "τθ", "τψ"), "N m", digits=3, lw=0.9,
+                     window=(lo, hi))
+    panels.append(Panel(zoom, ylabel="torque [N m]", legend=None, xlabel="t [s]",
+                        title=f"zoom {lo:.0f}–{hi:.0f} s, every tick: τφ blue, τθ orange, τψ green"
+                        if len(records) == 1 else f"zoom {lo:.0f}–{hi:.0f} s: {_styles_note(records, 'φθψ')}"))
+    return FigureSpec("controls", _title("Control inputs", records, meta), "paper Fig. 6d, 9c–d", (10.0, 11.0),
+                      (5, 1), panels, adjust={"left": 0.1, "right": 0.98, "bottom": 0.05, "top": 0.94,
+                                              "hspace": 0.32})
 
 
 def adaptive_gains(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
-    chans = (("x", "y", "z"), ("φ", "θ", "ψ"))
-    units = ("m^½ s^-3/2", "rad^½ s^-3/2")
+    """K1 of the position channels (eq 47; ζ1 of eq 84 for NESO-ASMC), one panel each, and the three
+    attitude gains together."""
     panels = []
-    for i in range(3):
-        for col in range(2):
-            series = [_line(rec.t_s, rec.gain_k1[:, 3 * col + i], label if i == 0 and col == 0 else None, color=c,
-                            lw=1.0) for label, rec, c in _items(records)]
-            title = ("position subsystem, eqs 46–47", "attitude subsystem, eqs 46–47")[col] if i == 0 else ""
-            panels.append(Panel(series, ylabel=f"K1 {chans[col][i]} [{units[col]}]", title=title,
-                                legend="upper right" if i == 0 and col == 0 else None,
-                                xlabel="t [s]" if i == 2 else ""))
+    for i, axis in enumerate(AXES):
+        series = [_line(rec.t_s, rec.gain_k1[:, i], label if i == 0 else None, color=c, lw=1.0)
+                  for label, rec, c in _items(records)]
+        panels.append(Panel(series, ylabel=f"K1 {axis} [m^½ s^-3/2]", legend="upper right" if i == 0 else None,
+                            title="position subsystem, eqs 46–47" if i == 0 else ""))
+    att = _per_axis(records, lambda r: r.t_s, lambda r: r.gain_k1[:, 3:], ("K1φ", "K1θ", "K1ψ"), "", digits=3,
+                    lw=0.8)
+    panels.append(Panel(att, ylabel="K1 φ θ ψ [rad^½ s^-3/2]", ncol=3, xlabel="t [s]",
+                        title="attitude subsystem, eqs 46–47" + (f"; {_styles_note(records, 'φθψ')}"
+                                                                 if len(records) > 1 else "")))
     return FigureSpec("adaptive_gains", _title("Adaptive gains K1 (ζ1 of eq 84 for NESO-ASMC)", records, meta),
-                      "paper Fig. 6c, 9b", (12.0, 7.5), (3, 2), panels, sharex=True,
-                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.08, "top": 0.92, "hspace": 0.12,
-                              "wspace": 0.25})
+                      "paper Fig. 6c, 9b", (10.0, 9.0), (4, 1), panels, sharex=True,
+                      adjust={"left": 0.09, "right": 0.98, "bottom": 0.06, "top": 0.93, "hspace": 0.2})
 
 
 def disturbance(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    """Per axis: the true total disturbance ξ3 against the estimate ẑ3; beside it the error (Table 1)."""
     first = next(iter(records.values()))
     panels = []
     for i, axis in enumerate(AXES):
@@ -441,41 +438,54 @@ def disturbance(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
 
 
 def position_estimate(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    """ẑ1 − truth per axis in mm (0.5 s means; the rms of every tick in the legend) over the sensor noise
+    (measured − truth): the observer follows the noise's 5 mm mean, most of Table 1's position-estimation
+    error."""
     first = next(iter(records.values()))
-    panels = []
-    for i, axis in enumerate(AXES):
-        noise = 1e3 * (first.position_meas[:, i] - first.position_true[:, i])
-        series = [_line(first.t_s, noise, f"sensor noise: mean {np.nanmean(noise):+.1f} mm, σ {np.nanstd(noise):.1f} mm",
-                        color="0.7", lw=0.5)]
-        values = [noise]
-        for label, rec, c in _items(records):
-            err = 1e3 * (rec.position_est[:, i] - rec.position_true[:, i])
-            series.append(_line(rec.t_s, err, f"{label} ẑ1 − true: RMSE {rms(err):.2f} mm", color=c, lw=0.8))
-            values.append(err)
-        ylim, note = robust_ylim(first.t_s, values, after_s=0.5, unit=" mm")
-        panels.append(Panel(series, ylabel=f"{axis} [mm]", ylim=ylim, note=note, xlabel="t [s]" if i == 2 else ""))
-    return FigureSpec("position_estimate",
-                      _title("Position estimation error ẑ1 − truth", records, meta),
-                      "Table 1: position estimation; noise: paper Fig. 4", (10.0, 7.5), (3, 1), panels, sharex=True,
-                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.07, "top": 0.93, "hspace": 0.12})
+    noise = 1e3 * (first.position_meas[:, 0] - first.position_true[:, 0])
+    series = [_line(first.t_s, noise, f"sensor noise x, every tick: mean {np.nanmean(noise):+.1f} mm, "
+                                      f"σ {np.nanstd(noise):.1f} mm (y, z alike)", color="0.78", lw=0.5)]
+    single = len(records) == 1
+    for label, rec, c in _items(records):
+        err = 1e3 * (rec.position_est - rec.position_true)
+        n_smooth = max(1, int(round(SMOOTH_S * _rate_hz(rec.t_s))))
+        for i, axis in enumerate(AXES):
+            if single:
+                text = f"ẑ1 − true, {axis}: rms {rms(err[:, i]):.2f} mm"
+                style = {"color": AXIS_COLORS[i]}
+            else:
+                text = f"{label}: rms {'/'.join(f'{rms(err[:, j]):.2f}' for j in range(3))} mm" if i == 0 else None
+                style = {"color": c, "ls": AXIS_STYLES[i]}
+            series.append(_line(rec.t_s, moving_mean(err[:, i], n_smooth), text, lw=1.1, **style))
+    ylim, note = robust_ylim(first.t_s, [s.y for s in series], after_s=0.5, unit=" mm")
+    panel = Panel(series, ylabel="position estimate − truth [mm]", ylim=ylim, note=note, ncol=2, xlabel="t [s]",
+                  title="lines: 0.5 s means of ẑ1 − truth; the rms (every tick) is Table 1's RMSE"
+                        + (f"; {_styles_note(records, 'xyz')}" if not single else ""))
+    return FigureSpec("position_estimate", _title("Position estimation error", records, meta),
+                      "Table 1; noise: paper Fig. 4", (10.0, 4.8), (1, 1), [panel],
+                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.12, "top": 0.84})
 
 
 def wind(records: dict[str, FlightRecord], meta: PlotMeta) -> FigureSpec:
+    """The wind at the vehicle per axis (north, east, down) with its mean over the flight (dashed) and the
+    configured mean wind (dotted, if known)."""
     label, first = next(iter(records.items()))
-    panels = []
+    series = []
+    t_ends = first.t_s[[0, -1]]
     for i, name in enumerate(("north", "east", "down")):
         w = first.wind_ned_mps[:, i]
         mean = float(np.nanmean(w))
-        t_ends = first.t_s[[0, -1]]
-        series = [_line(first.t_s, w, f"σ {np.nanstd(w):.2f} m/s", color=OTHER_COLORS[i], lw=0.7),
-                  _line(t_ends, [mean, mean], f"mean over the flight {mean:+.2f} m/s", color="k", lw=1.1, ls="--")]
+        series.append(_line(first.t_s, w, f"{name}: mean {mean:+.2f} m/s, σ {np.nanstd(w):.2f}", color=AXIS_COLORS[i],
+                            lw=0.7))
+        series.append(_line(t_ends, [mean, mean], None, color=AXIS_COLORS[i], lw=1.4, ls="--"))
         if meta.mean_wind_ned_mps is not None:
             m = meta.mean_wind_ned_mps[i]
-            series.append(_line(t_ends, [m, m], f"configured mean {m:+.1f} m/s", color="tab:red", lw=1.0, ls=":"))
-        panels.append(Panel(series, ylabel=f"{name} [m/s]", ncol=3, xlabel="t [s]" if i == 2 else ""))
+            series.append(_line(t_ends, [m, m], None, color="k", lw=0.9, ls=":"))
+    configured = "" if meta.mean_wind_ned_mps is None else "; dotted: the configured mean wind"
+    panel = Panel(series, ylabel="wind [m/s]", ncol=3, xlabel="t [s]", title=f"dashed: the mean over the flight{configured}")
     return FigureSpec("wind", f"Wind at the vehicle (mean + Von Kármán turbulence) — {meta.who([label])}",
-                      "paper Fig. 3", (10.0, 6.5), (3, 1), panels, sharex=True,
-                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.08, "top": 0.92, "hspace": 0.12})
+                      "paper Fig. 3", (10.0, 4.8), (1, 1), [panel],
+                      adjust={"left": 0.08, "right": 0.98, "bottom": 0.12, "top": 0.84})
 
 
 def rmse_by_seed(runs: dict[str, list[dict]], meta: PlotMeta) -> FigureSpec:
@@ -512,15 +522,14 @@ def rmse_by_seed(runs: dict[str, list[dict]], meta: PlotMeta) -> FigureSpec:
 
 FIGURES: dict[str, Callable[[dict, PlotMeta], FigureSpec]] = {  # file stem → spec; see the module docstring
     "top_view": top_view, "trajectory_3d": trajectory_3d, "position_tracking": position_tracking,
-    "tracking_error": tracking_error, "attitude": attitude, "controls": controls, "adaptive_gains": adaptive_gains,
-    "disturbance": disturbance, "position_estimate": position_estimate, "wind": wind,
+    "attitude": attitude, "controls": controls, "adaptive_gains": adaptive_gains, "disturbance": disturbance,
+    "position_estimate": position_estimate, "wind": wind,
 }
-#: Two workers, about equal work each (measured: panels and points drawn).
-SHARES = (("controls", "attitude", "top_view", "trajectory_3d", "wind"),
-          ("disturbance", "position_tracking", "adaptive_gains", "tracking_error", "position_estimate"))
+#: Two workers, about equal work each (panels and points drawn: 14 and 15 axes).
+SHARES = (("disturbance", "controls", "top_view", "wind"),
+          ("position_tracking", "attitude", "adaptive_gains", "trajectory_3d", "position_estimate"))
 
 
-# --------------------------------------------------------------------------------------------- drawing
 def _use_agg() -> None:
     import matplotlib
 

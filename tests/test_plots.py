@@ -50,12 +50,15 @@ def test_yaw_is_unwrapped_on_every_trace_of_the_attitude_figure(record):
 
 
 def test_tracking_error_legend_matches_table1_rmse(record):
-    spec = plots.tracking_error({"fxteso-asmc": record}, plots.PlotMeta(seed=0))
+    spec = plots.position_tracking({"fxteso-asmc": record}, plots.PlotMeta(seed=0))
+    error = next(p for p in spec.panels if p.ylabel == "error [cm]" and p.legend)
     metrics = flight_metrics(record)["position"]
-    for panel, axis in zip(spec.panels, "xyz"):
-        label = panel.series[0].label
-        cm = float(label.split("RMSE ")[1].split(" cm")[0])
+    for series, axis in zip(error.series, "xyz"):
+        cm = float(series.label.split("rms ")[1].split(" cm")[0])
         assert cm == pytest.approx(100 * metrics[axis]["rmse"], abs=0.051)
+    zoom = spec.panels[-1]
+    lo, hi = float(zoom.series[0].x[0]), float(zoom.series[0].x[-1])
+    assert hi - lo == pytest.approx(plots.ZOOM_S, abs=0.02) and lo >= record.t_s[-1] / 2  # a steady-state window
 
 
 def test_robust_limits_show_the_body_and_name_what_is_off_scale():

@@ -200,7 +200,7 @@ def test_every_readme_command_block_works_as_written(clone):
     # what the blocks promise is there, where they say, relative to the clone
     runs = clone / "runs"
     assert json.loads((runs / "paper" / "metrics.json").read_text())["controller"] == "fxteso-asmc"
-    assert (runs / "paper" / "report" / "plots" / "tracking_error.png").is_file()
+    assert (runs / "paper" / "report" / "plots" / "position_tracking.png").is_file()
     summary = json.loads((runs / "table1" / "summary.json").read_text())
     assert summary["seeds"] == list(range(SEEDS)) and len(summary["controllers"]) == 3
     assert (runs / "table1" / "plots" / "rmse_by_seed.png").is_file()

@@ -72,7 +72,7 @@ def test_report_and_plot_of_hand_started_processes(tmp_path):
     assert 0.0 < m["position"]["z"]["rmse"] < 2.0
     assert "Norms of control" in out.stdout
     out = ok(sitl(tmp_path, "plot", "hand", "--out", "hand_plots"))
-    assert "10 figures" in out.stdout and (tmp_path / "hand_plots" / "attitude.png").stat().st_size > 20_000
+    assert f"{len(FIGURES)} figures" in out.stdout and (tmp_path / "hand_plots" / "attitude.png").stat().st_size > 20_000
 
 
 def test_report_of_a_multi_seed_folder_and_of_an_empty_one(tmp_path):

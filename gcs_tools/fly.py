@@ -114,8 +114,11 @@ def write_columns(path: Path, cols: dict[str, np.ndarray]) -> None:
     np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.9g")  # .gz: gzip
 
 
-def fly_once(args, controller: str, seed: int, out_dir: Path, progress=None) -> tuple[dict, FlightRecord]:
-    """One flight → (metrics dict, record); writes metrics.json and the flight log into out_dir."""
+def fly_once(args, controller: str, seed: int, out_dir: Path, progress=None,
+             on_record=None) -> tuple[dict, FlightRecord]:
+    """One flight → (metrics dict, record); writes metrics.json and the flight log into out_dir.
+    ``on_record(record)`` is called as soon as the record exists, before the logs are written (the plot
+    workers start drawing meanwhile)."""
     plant_cfg, ap_cfg = _configs(args, controller, seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     if args.inprocess:
@@ -127,6 +130,8 @@ def fly_once(args, controller: str, seed: int, out_dir: Path, progress=None) -> 
         from gcs_tools.mavlink_flight import fly_mavlink
 
         record, wall, sim = fly_mavlink(out_dir, plant_cfg, ap_cfg, duration_s=args.duration)
+    if on_record is not None:
+        on_record(record)
     metrics = {"controller": controller, "seed": seed, "sim_time_s": sim, "wall_time_s": wall,
                "mode": "inprocess" if args.inprocess else "mavlink-lockstep"}
     metrics.update(flight_metrics(record))
@@ -232,7 +237,9 @@ def run(args) -> int:
     # the drawing processes load matplotlib and pre-draw their figures while a single flight flies
     workers = PlotWorkers() if not args.no_plots and single else None
     try:
-        results, records, fly_s = _fly_all(args, console, controllers, seeds, out, single)
+        submit = None if workers is None else \
+            (lambda rec: workers.submit({controllers[0]: rec}, out / "plots", meta))  # draw while logs are written
+        results, records, fly_s = _fly_all(args, console, controllers, seeds, out, single, submit)
         if single:
             m = results[controllers[0]][0]
             rate = m["sim_time_s"] / max(m["wall_time_s"], 1e-9)
@@ -251,8 +258,10 @@ def run(args) -> int:
         _report_files(console, args, out, controllers, seeds, single)
         if not args.no_plots:
             t_plot = time.perf_counter()
-            workers = workers or PlotWorkers()
-            paths = _plot(console, workers, records, out / "plots", meta, None if single else results)
+            if workers is None:
+                workers = PlotWorkers()
+                workers.submit(records, out / "plots", meta, results)
+            paths = _collect(console, workers)
             console.print(f"wrote {out / 'plots'}/  [dim]{len(paths)} figures in {time.perf_counter() - t_plot:.2f} s: "
                           f"{', '.join(p.name for p in paths)}[/]", highlight=False)
     finally:
@@ -262,8 +271,10 @@ def run(args) -> int:
     return 0
 
 
-def _fly_all(args, console: Console, controllers: list[str], seeds: list[int], out: Path, single: bool):
-    """Fly every (controller, seed); → ({controller: [metrics]}, {controller: record of seeds[0]}, wall s)."""
+def _fly_all(args, console: Console, controllers: list[str], seeds: list[int], out: Path, single: bool,
+             on_record=None):
+    """Fly every (controller, seed); → ({controller: [metrics]}, {controller: record of seeds[0]}, wall s).
+    A single flight's record goes to ``on_record`` as soon as it exists."""
     results: dict[str, list[dict]] = {c: [] for c in controllers}
     records: dict[str, FlightRecord] = {}
     t0 = time.perf_counter()
@@ -273,7 +284,8 @@ def _fly_all(args, console: Console, controllers: list[str], seeds: list[int], o
             what = "flying" if args.inprocess else "flying over MAVLink (two processes)"
             task = progress.add_task(f"{what}: {c}, seed {s}", total=None if not args.inprocess else 1)
             metrics, record = fly_once(args, c, s, out,
-                                       progress=lambda k, n: progress.update(task, completed=k, total=n))
+                                       progress=lambda k, n: progress.update(task, completed=k, total=n),
+                                       on_record=on_record)
             results[c].append(metrics)
             records[c] = record
             return results, records, time.perf_counter() - t0
@@ -324,17 +336,16 @@ def _report_files(console: Console, args, out: Path, controllers, seeds, single:
            f"metrics.json and {log} of each of {len(controllers) * len(seeds)} flights ({total / 1e6:.0f} MB{hint})")
 
 
-def _plot(console: Console, workers, records, out_dir: Path, meta, seed_runs) -> list[Path]:
-    from gcs_tools.plots import FIGURES
-
-    n = len(FIGURES) + (1 if seed_runs else 0)
+def _collect(console: Console, workers) -> list[Path]:
+    """Wait for the figures submitted to ``workers``, with a line (a bar on a terminal) while they are drawn."""
+    n = workers.submitted
     where = f"in {workers.processes} processes" if workers.processes else "here"
     if not console.is_terminal:
         console.print(f"plotting {n} figures {where} …")
-        return workers.plot(records, out_dir, meta, seed_runs=seed_runs)
+        return workers.collect()
     with _progress(console) as progress:
         task = progress.add_task(f"plotting {n} figures {where}", total=n)
-        return workers.plot(records, out_dir, meta, seed_runs=seed_runs, on_done=lambda p: progress.advance(task))
+        return workers.collect(on_done=lambda p: progress.advance(task))
 
 
 if __name__ == "__main__":

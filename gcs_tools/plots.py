@@ -144,7 +144,7 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tupl
 
 def band(x: np.ndarray, y: np.ndarray, columns: int = BAND_COLUMNS) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(x, low, high) per column if the series is a dense noise band — more than two samples a column, and a
-    median column height over 1 % of its range and over 3× the step from column to column (noise, not a
+    median column height over 1 % of its range and over 2× the step from column to column (noise, not a
     steep smooth curve) — drawn as one filled band, as such a dense line looks, at a fraction of the cost of
     stroking thousands of zigzags; None for a series better drawn as a line."""
     n = len(x)
@@ -155,7 +155,7 @@ def band(x: np.ndarray, y: np.ndarray, columns: int = BAND_COLUMNS) -> tuple[np.
     height = np.nanmedian(hi - lo)
     span = np.nanmax(y) - np.nanmin(y)
     step = np.nanmedian(np.abs(np.diff(0.5 * (hi + lo))))
-    if not (span > 0 and height > 0.01 * span and height > 3.0 * step):
+    if not (span > 0 and height > 0.01 * span and height > 2.0 * step):
         return None
     return x[starts], lo, hi
 
@@ -577,7 +577,9 @@ class Canvas:
                 if spec.projection == "3d":
                     art = handle = ax.plot([], [], [], **s.style)[0]
                 elif band(s.x, s.y) is not None:  # a collection: relim() skips it, _limits adds its extent
-                    art = PolyCollection([], lw=0, facecolors=s.style.get("color"), alpha=s.style.get("alpha", 1.0),
+                    colour = s.style.get("color")  # outlined as thick as half the line: no gaps where it is thin
+                    art = PolyCollection([], linewidths=0.5 * s.style.get("lw", 1.0), facecolors=colour,
+                                         edgecolors=colour, alpha=s.style.get("alpha", 1.0),
                                          zorder=s.style.get("zorder", 2))
                     ax.add_collection(art, autolim=False)
                     handle = Line2D([], [], **s.style)  # the legend shows it as the line it stands for
@@ -766,8 +768,8 @@ class PlotWorkers:
     """Processes that draw the figures, started *before* a flight: matplotlib loads while it flies (on the other
     core), and when the records arrive each process draws its share of :data:`FIGURES` (:data:`SHARES`).
 
-    ``with PlotWorkers() as w: ...fly...; paths = w.plot(records, out_dir, meta)``. ``processes=0`` draws in
-    this process. On Linux one process loads matplotlib and forks the others (imported once); elsewhere each is
+    ``with PlotWorkers() as w: ...fly...; w.submit(records, out_dir, meta); ...; paths = w.collect()``
+    (or ``w.plot(...)``, both at once). ``processes=0`` draws in this process, in :meth:`collect`. On Linux one process loads matplotlib and forks the others (imported once); elsewhere each is
     spawned and loads it.
     """
 
@@ -778,6 +780,8 @@ class PlotWorkers:
              for k in range(self.processes)]
         self._conns: list = []
         self._procs: list = []
+        self._job: tuple = ()
+        self.submitted = 0  # figures of the last submit()
         if not self.processes:
             return
         fork = sys.platform.startswith("linux")
@@ -793,14 +797,22 @@ class PlotWorkers:
         for child in children:
             child.close()
 
-    def plot(self, records: dict[str, FlightRecord], out_dir: str | Path, meta: PlotMeta,
-             seed_runs: dict[str, list[dict]] | None = None,
-             on_done: Callable[[Path], None] | None = None) -> list[Path]:
-        """Every figure of :data:`FIGURES` (and rmse_by_seed.png given ``seed_runs``) into ``out_dir``; the paths
-        in :data:`FIGURES` order. ``on_done(path)`` is called as each file is written."""
+    def submit(self, records: dict[str, FlightRecord], out_dir: str | Path, meta: PlotMeta,
+               seed_runs: dict[str, list[dict]] | None = None) -> None:
+        """Start drawing every figure of :data:`FIGURES` (and rmse_by_seed.png given ``seed_runs``) into
+        ``out_dir``; :meth:`collect` waits for them. The caller goes on meanwhile (writes logs, prints tables)."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         extra = [(rmse_by_seed, (seed_runs, meta), "rmse_by_seed.png")] if seed_runs else []
+        self._job = (records, out, meta, extra)
+        self.submitted = len(FIGURES) + len(extra)
+        for i, conn in enumerate(self._conns):
+            conn.send(("plot", records, meta, out, extra if i == len(self._conns) - 1 else []))
+
+    def collect(self, on_done: Callable[[Path], None] | None = None) -> list[Path]:
+        """The paths of the submitted figures, in :data:`FIGURES` order, once all are written; ``on_done(path)``
+        is called as each file is written."""
+        records, out, meta, extra = self._job
         paths: list[Path] = []
 
         def done(path) -> None:
@@ -816,8 +828,6 @@ class PlotWorkers:
         else:
             from multiprocessing.connection import wait
 
-            for i, conn in enumerate(self._conns):
-                conn.send(("plot", records, meta, out, extra if i == len(self._conns) - 1 else []))
             pending = list(self._conns)
             while pending:
                 for conn in wait(pending):
@@ -830,6 +840,13 @@ class PlotWorkers:
                         raise RuntimeError(f"plotting failed in a worker:\n{value}")
         order = {f"{n}.png": i for i, n in enumerate([*FIGURES, "rmse_by_seed"])}
         return sorted(paths, key=lambda p: order.get(p.name, len(order)))
+
+    def plot(self, records: dict[str, FlightRecord], out_dir: str | Path, meta: PlotMeta,
+             seed_runs: dict[str, list[dict]] | None = None,
+             on_done: Callable[[Path], None] | None = None) -> list[Path]:
+        """:meth:`submit` then :meth:`collect`."""
+        self.submit(records, out_dir, meta, seed_runs)
+        return self.collect(on_done)
 
     def close(self) -> None:
         for conn in self._conns:

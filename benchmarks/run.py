@@ -20,6 +20,7 @@ from autopilot.control.controllers import make_controller
 from autopilot.control.types import Measurement
 from autopilot.guidance.trajectory import PaperTrajectory
 from benchmarks.lockstep import bench_lockstep, bench_realtime, use_bytecode_cache
+from benchmarks.mainjob import bench_mainjob
 from gcs_tools.inprocess import fly_inprocess
 from sitl_plant.config import load_config as load_plant_config
 from sitl_plant.plant import Plant
@@ -68,7 +69,7 @@ def bench_plant(repeat: int) -> None:
 
 
 BENCHES = {"inprocess": bench_inprocess, "controller": bench_controller, "plant": bench_plant,
-           "lockstep": bench_lockstep, "realtime": bench_realtime}
+           "lockstep": bench_lockstep, "realtime": bench_realtime, "mainjob": bench_mainjob}
 
 
 def main() -> None:

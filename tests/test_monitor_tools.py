@@ -57,7 +57,7 @@ VEHICLE = textwrap.dedent("""
     while True:
         t = 0.01 * k
         meas = Measurement(t, pos, euler)
-        for topic, build in (("position", lambda: schema.position(t, meas)),
+        for topic, build in (("position", lambda: schema.position(t, meas)), ("state", lambda: schema.state(t, diag)),
                              ("attitude", lambda: schema.attitude(t, meas, diag)),
                              ("estimator", lambda: schema.estimator(t, diag, "fxteso")),
                              ("wind", lambda: schema.wind(t, (4.0, 0.5, 0.0), diag.z3)),
@@ -117,7 +117,14 @@ def test_monitor_once_prints_the_live_vehicles(vehicles, sitl):
     endpoint = f"tcp/127.0.0.1:{port}"
     vehicles(endpoint, "alpha")
     vehicles(endpoint, "bravo", "connect")  # joins alpha's session as a peer
-    out = sitl("monitor", "--once", "--connect", endpoint)
+    compact = sitl("monitor", "--once", "--connect", endpoint)
+    assert compact.returncode == 0, compact.stderr
+    assert max(len(line) for line in compact.stdout.splitlines()) <= 80, compact.stdout
+    rows = {line.split()[0]: line for line in compact.stdout.splitlines() if re.match(r"\s*(alpha|bravo)\s", line)}
+    assert set(rows) == {"alpha", "bravo"}, compact.stdout
+    for row in rows.values():  # mode, altitude (not D), speed, heading
+        assert re.search(r"MISSION armed\s+3\.75\s+0\.0\s+90\s", row), row
+    out = sitl("monitor", "--once", "--connect", endpoint, "--wide")
     assert out.returncode == 0, out.stderr
     rows = {line.split()[0]: line for line in out.stdout.splitlines() if re.match(r"\s*(alpha|bravo)\s", line)}
     assert set(rows) == {"alpha", "bravo"}, out.stdout
@@ -180,7 +187,8 @@ def test_record_then_plot(vehicles, sitl, tmp_path):
         fh.write("not json\n")
     plot = sitl("plot", str(path), "--out", str(png))
     assert plot.returncode == 0, plot.stderr
-    assert "9 series from 1 vehicle(s)" in plot.stdout and "1 unreadable lines skipped" in plot.stdout
+    # altitude + setpoint, north/east + setpoints, roll/pitch + desired, yaw + desired, wind horizontal/up
+    assert "14 series from 1 vehicle(s)" in plot.stdout and "1 unreadable lines skipped" in plot.stdout
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
     empty = tmp_path / "empty.jsonl"
     empty.write_text("garbage\n")

@@ -16,27 +16,15 @@ import sys
 from gcs_tools.launch import FlightError
 from sitl_common.config import ConfigError
 
-#: Modules that contribute subcommands, in help order.
-COMMAND_MODULES = (
-    "gcs_tools.fly",
-    "gcs_tools.report",
-    "gcs_tools.wind_cmd",
-    "gcs_tools.latency",
-    "gcs_tools.monitor",
-    "gcs_tools.record",
-    "gcs_tools.mission_cmd",
-    "gcs_tools.vehicle_cmd",
-    "gcs_tools.up",
-    "gcs_tools.sweep",
-    "gcs_tools.tune",
-    "gcs_tools.health",
-)
-#: Which module registers each subcommand: `sitl fly ...` imports only gcs_tools.fly (0.2 s less start-up).
+#: Which module registers each subcommand, in help order: `sitl fly ...` imports only gcs_tools.fly (0.2 s less
+#: start-up).
 COMMANDS = {"fly": "gcs_tools.fly", "report": "gcs_tools.report", "wind": "gcs_tools.wind_cmd",
             "latency": "gcs_tools.latency", "monitor": "gcs_tools.monitor", "router": "gcs_tools.monitor",
             "record": "gcs_tools.record", "plot": "gcs_tools.record", "mission": "gcs_tools.mission_cmd",
             **{c: "gcs_tools.vehicle_cmd" for c in ("arm", "disarm", "takeoff", "land", "rtl", "mode")},
-            "up": "gcs_tools.up"}
+            "up": "gcs_tools.up", "sweep": "gcs_tools.sweep", "tune": "gcs_tools.tune", "health": "gcs_tools.health"}
+#: The modules that contribute subcommands, in help order.
+COMMAND_MODULES = tuple(dict.fromkeys(COMMANDS.values()))
 
 
 def version() -> str:

@@ -160,7 +160,7 @@ def add_services(parser: argparse.ArgumentParser) -> None:
     """The SERVICE subcommands under ``parser`` (``sitl health`` or ``python -m gcs_tools.health``)."""
     sub = parser.add_subparsers(dest="service", metavar="SERVICE")
     sub.required = True
-    a = sub.add_parser("autopilot", help="the vehicle's HIL loop is answered (its Zenoh snapshot)")
+    a = sub.add_parser("autopilot", description="Healthy when the autopilot's HIL loop is answered: its Zenoh snapshot's last tick is recent.", help="the vehicle's HIL loop is answered (its Zenoh snapshot)")
     a.add_argument("--connect", metavar="ENDPOINT", action="append", default=None,
                    help="zenoh endpoint of the autopilot (default tcp/127.0.0.1:7447; repeatable)")
     a.add_argument("--vehicle", metavar="ID", default="1", help="vehicle id (default 1)")
@@ -169,12 +169,12 @@ def add_services(parser: argparse.ArgumentParser) -> None:
     a.add_argument("--timeout", type=positive, default=3.0, metavar="S",
                    help="snapshot query timeout (default 3)")
     a.set_defaults(func=check_autopilot)
-    pl = sub.add_parser("plant", help="HIL ticks flow in and out of this network namespace")
+    pl = sub.add_parser("plant", description="Healthy when HIL ticks flow both ways through this network namespace (UDP counters).", help="HIL ticks flow in and out of this network namespace")
     pl.add_argument("--window", type=positive, default=1.0, metavar="S", help="observe S seconds (default 1)")
     pl.add_argument("--min-rate-hz", type=float, default=None, metavar="HZ",
                     help="least datagrams per second each way (default: half the plant's configured tick rate)")
     pl.set_defaults(func=check_plant)
-    r = sub.add_parser("router", help="the zenoh router routes a query between two clients")
+    r = sub.add_parser("router", description="Healthy when the zenoh router routes a query from one client to another.", help="the zenoh router routes a query between two clients")
     r.add_argument("--connect", metavar="ENDPOINT", action="append", default=None,
                    help="zenoh endpoint of the router (default tcp/127.0.0.1:7447; repeatable)")
     r.add_argument("--timeout", type=positive, default=3.0, metavar="S", help="query timeout (default 3)")

@@ -235,7 +235,7 @@ def _change(before: list[dict], after: list[dict], name: str) -> str:
 def register(sub) -> None:
     p = sub.add_parser("tune", help="tune a controller's gains for mean position RMSE over seeds (on Dask)",
                        description=__doc__)
-    p.add_argument("--controller", default="fxteso-asmc", choices=CONTROLLER_NAMES)
+    p.add_argument("--controller", default="fxteso-asmc", choices=CONTROLLER_NAMES, help="the controller to tune (default fxteso-asmc)")
     p.add_argument("--seeds", type=int, default=20, metavar="K", help="tuning seeds 0..K-1 (default 20)")
     p.add_argument("--holdout-seeds", type=int, default=None, metavar="H",
                    help=f"held-out seeds {HOLDOUT_FIRST_SEED}..{HOLDOUT_FIRST_SEED}+H-1 for the before/after table "

@@ -20,6 +20,8 @@ Substitution rules (the only differences from the README's text):
    process ended, gets SIGINT (the hand-started autopilot waits for a plant forever; the README says to Ctrl-C
    it) and must exit 0.
 5. `make` lines are skipped (CI runs `make test`; `make fly` is the first `sitl fly` line).
+6. the Docker blocks (those with a `docker` command) are skipped here: tests/test_compose.py runs the offline
+   block's commands against the real engine (the registry block cannot run on a machine without a registry).
 
 `sh` blocks are run line by line with bash; in a plain block, each `$ COMMAND` line is run and the next line
 is the first line it must print. Every foreground command must exit 0 unless its block says otherwise with an
@@ -190,6 +192,8 @@ def test_every_readme_command_block_works_as_written(clone):
     shell = Shell(clone)
     ran = 0
     for lang, lines in blocks(text):
+        if lang == "sh" and any(re.match(r"\s*docker(-compose)?\s", line) for line in lines):
+            continue  # rule 6
         if lang == "sh":
             shell.run_block(lines)
             ran += 1

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from autopilot.angles import wrap_pi
+from autopilot.mathutil import wrap_pi
 from autopilot.config import VehicleModel
 from autopilot.control.fxteso import sig_half, sign
 from autopilot.control.state import Stateful

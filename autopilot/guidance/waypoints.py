@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.angles import wrap_pi
+from autopilot.mathutil import wrap_pi
 from autopilot.config import GuidanceParams
 from autopilot.control.types import Reference
 

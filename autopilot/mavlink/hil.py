@@ -44,6 +44,7 @@ import numpy as np
 
 from autopilot.config import HilParams
 from autopilot.control.types import Measurement
+from autopilot.mathutil import all_finite
 from autopilot.vehicle.vehicle import GpsFix
 from sitl_common.hil_contract import (ATTITUDE, HEARTBEAT, HELD_TICKS_NAME, HIL_ACTUATOR_CONTROLS, HIL_GPS,
                                      HIL_SENSOR, NAMED_VALUE_INT, ODOMETRY, SENSOR_RESET_FLAG)
@@ -114,12 +115,6 @@ class HilClient(Protocol):
     def hil_reset(self) -> None:
         """The plant restarted its flight (its restart marker, never a late packet): reset controller,
         observers, scenario — the vehicle is at its start again."""
-
-
-def _finite(values: tuple[float, ...]) -> bool:
-    """Every value finite? (A finite sum proves it at C speed; only a non-finite sum is checked one by one,
-    since finite values can overflow.)"""
-    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
 
 
 _GPS = {name: HIL_GPS.index(name) for name in ("time_usec", "lat", "lon", "alt", "eph", "epv", "vel", "vn", "ve", "vd",
@@ -453,7 +448,7 @@ class HilLink:
                                 f"ODOMETRY frame_id {odo[_ODO_FRAME]}, expected LOCAL_NED")
         values = (*odo[_ODO_POS:_ODO_POS + 3], *att[_ATT_EULER:_ATT_EULER + 3], *sensor[_SEN_GYRO:_SEN_GYRO + 3],
                   *sensor[_SEN_ACC:_SEN_ACC + 3])
-        if not _finite(values):
+        if not all_finite(values):
             return self._reject(t_us, "non_finite", "non-finite measurement rejected (not flown)")
         meas = Measurement(t_s=t_us * 1e-6, position_ned_m=values[0:3], euler_rad=values[3:6],
                            gyro_rad_s=values[6:9], accel_mps2=values[9:12])  # float tuples (per-tick message)

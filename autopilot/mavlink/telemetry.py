@@ -144,10 +144,6 @@ class StreamScheduler:
 
 
 # ================================================================================================ builders
-def _finite(x: float, default: float = math.nan) -> float:
-    return float(x) if math.isfinite(x) else default
-
-
 def _int_or(x: float, scale: float, missing: int, lo: int, hi: int) -> int:
     if not math.isfinite(x):
         return missing

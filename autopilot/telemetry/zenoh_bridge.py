@@ -81,12 +81,12 @@ def encode_json(payload: Any) -> bytes:
     try:
         return json.dumps(payload, allow_nan=False, default=_json_default, separators=(",", ":")).encode()
     except ValueError:  # a non-finite float somewhere
-        return json.dumps(_finite(payload), allow_nan=False, default=_json_default, separators=(",", ":")).encode()
+        return json.dumps(_json_safe(payload), allow_nan=False, default=_json_default, separators=(",", ":")).encode()
 
 
 def _json_default(obj: Any) -> Any:
     if hasattr(obj, "tolist"):  # numpy arrays and scalars
-        return _finite(obj.tolist())
+        return _json_safe(obj.tolist())
     if isinstance(obj, (bytes, bytearray)):
         return list(obj)
     if isinstance(obj, (set, tuple)):
@@ -94,13 +94,14 @@ def _json_default(obj: Any) -> Any:
     return str(obj)
 
 
-def _finite(obj: Any) -> Any:
+def _json_safe(obj: Any) -> Any:
+    """NaN and ±inf → None (strict JSON), through dicts and lists."""
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: _json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
+        return [_json_safe(v) for v in obj]
     return obj
 
 

@@ -10,9 +10,10 @@ rejected or the stream is gone) and returns the four motor speeds:
    OFF → motors stopped, IDLE → motors at ``vehicle.idle_speed_fraction`` of Ω_max, CLOSED_LOOP → the controller
    flies ``reference``, OPEN_LOOP → level (zero torque) at ``open_loop_thrust_n``. While OFF or IDLE the
    controller still runs on the measurement with its output discarded ("observe"), so the estimate stays live on
-   the ground; on every entry into CLOSED_LOOP its observers start from the estimate (z1, z2 of the last step,
-   z3 = 0) — or, when the mode asks for it (a scripted scenario), the controller restarts from its configured
-   initial state, as in the paper;
+   the ground (its observers start from the first measurement, so no start-up transient reads as motion); on
+   every entry into CLOSED_LOOP its observers start from the estimate (z1, z2 of the last step, z3 = 0) — or,
+   when the mode asks for it (a scripted scenario), the controller restarts from its configured initial state,
+   as in the paper;
 4. a controller that fails (an exception or a non-finite command) never reaches the motors: the last command
    is held, and a fault lasting ``failsafe.sensor_timeout_s`` is a control loss (the failsafe descends open loop).
 
@@ -36,6 +37,7 @@ from autopilot.control.allocation import Allocator
 from autopilot.control.state import StateMismatch
 from autopilot.control.types import Command, ControllerDiagnostics, Measurement
 from autopilot.guidance.geo import EARTH_RADIUS_M, GeoOrigin
+from autopilot.mathutil import all_finite
 from autopilot.vehicle.battery import Battery, BatteryState
 from autopilot.vehicle.commander import Commander
 from autopilot.vehicle.mission import MissionExecutor
@@ -240,9 +242,8 @@ class Vehicle:
         if self.t_s is not None and t <= self.t_s:  # the plant paused while our clock went on: stay monotonic
             self._offset_s += self.t_s - t + self.period_s
             t = self.t_s + self.period_s
-        if measurement is not None and not math.isfinite(sum(measurement.position_ned_m) + sum(measurement.euler_rad)):
-            if not all(map(math.isfinite, (*measurement.position_ned_m, *measurement.euler_rad))):
-                measurement = None  # a non-finite sample is never flown
+        if measurement is not None and not all_finite((*measurement.position_ned_m, *measurement.euler_rad)):
+            measurement = None  # a non-finite sample is never flown
         return self._tick(t, measurement, gcs_link_alive, sensor_stream_alive)
 
     def tick_without_sensors(self, elapsed_s: float, *, gcs_link_alive: bool = False) -> VehicleStep:
@@ -311,9 +312,7 @@ class Vehicle:
                 if sp.observers_from_config:  # the paper's initial conditions (a scenario's option)
                     self.controller.reset()
                 else:
-                    est = self._est
-                    _start_observers(self.controller, (*est.position_ned_m, *meas.euler_rad[:2], est.yaw_rad),
-                                     (*est.velocity_ned_mps, 0.0, 0.0, 0.0))
+                    self._observers_from_estimate(meas)
             cmd = self._step_controller(t, meas, sp)
             if cmd is None:  # a controller fault: hold the last command (the control failsafe follows)
                 return self._motors if self._closed_cmd is not None else self._idle_motors()
@@ -326,6 +325,8 @@ class Vehicle:
             motors = self.allocator.allocate(sp.open_loop_thrust_n, 0.0, 0.0, 0.0)[0]
         else:  # OFF / IDLE: observe (the estimate stays live), output discarded
             if meas is not None:
+                if self._diag is None:  # nothing observed yet (start, or after a gap): from the measurement
+                    self._observers_from_estimate(meas)
                 self._step_controller(t, meas, sp)
             if out is Output.IDLE:
                 motors = self._idle_motors()
@@ -335,6 +336,12 @@ class Vehicle:
         diag = self._command.diagnostics if self._command is not None else NO_DIAGNOSTICS
         self._command = Command(tuple(motors), self._thrust_n, _ZEROS3, diag)  # what was sent, logged as such
         return motors
+
+    def _observers_from_estimate(self, meas: Measurement) -> None:
+        """Restart the controller with its observers at the estimate (z1, z2; the measured roll and pitch)."""
+        est = self._est
+        _start_observers(self.controller, (*est.position_ned_m, *meas.euler_rad[:2], est.yaw_rad),
+                         (*est.velocity_ned_mps, 0.0, 0.0, 0.0))
 
     def _idle_motors(self) -> tuple:
         v = self.config.vehicle

@@ -38,7 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", metavar="FILE", help="TOML configuration file")
     p.add_argument("--plant", metavar="HOST:PORT", help="the plant's HIL address (default 127.0.0.1:4560)")
     p.add_argument("--bind", metavar="HOST:PORT", help="the autopilot's own HIL socket (default 0.0.0.0:0, any port)")
-    p.add_argument("--scenario", choices=("none", "paper"), help="paper: arm and fly eq 78 from the first sample")
+    p.add_argument("--scenario", choices=("none", "paper"),
+                   help="paper: arm and fly eq 78 in Offboard from the first sample, then exit (default: none, "
+                        "flown by ground stations)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="length of the scenario in seconds of vehicle time (default: its own, 60 s for paper)")
     p.add_argument("--controller", choices=CONTROLLER_NAMES, help="controller to fly (default fxteso-asmc)")
     p.add_argument("--log-dir", metavar="DIR", help="write autopilot.csv, autopilot_timing.csv, autopilot.tlog here")
     p.add_argument("--seed", type=int, metavar="N", help="the run's seed (recorded with the logs)")
@@ -75,6 +79,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict:
             put("hil", host_key, host)
             put("hil", port_key, port)
     put("run", "scenario", args.scenario)
+    put("run", "duration_s", args.duration)
     put("run", "seed", args.seed)
     put("controller", "name", args.controller)
     put("log", "dir", args.log_dir)
@@ -118,6 +123,10 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         signal.set_wakeup_fd(-1)  # before close() closes the pipe
         summary = app.close()
+    if app.core.done:
+        where = f"; logs in {app.log_dir} (`sitl report {app.log_dir}`: Table 1 and the figures)" if app.log_dir \
+            else ""
+        stderr_log(f"scenario {app.config.run.scenario} flown{where}")
     t = summary["timing"]
     stderr_log(f"stopped after {summary['link']['ticks']} ticks; compute p50 {t['compute_ms']['p50']:.3f} ms, "
                f"p99 {t['compute_ms']['p99']:.3f} ms; dropped {sum(summary['drops'].values())} bad frames; "

@@ -16,11 +16,8 @@ Substitution rules (the only differences from the README's text):
    monitor`, which draws its table in place), as a reader waits for "sitl up: plant on …" before typing the
    next command in another terminal. At the end of the block the Ctrl-C ones get SIGINT (Ctrl-C), the last
    started first; every background process must then exit with status 0.
-4. a foreground command started while a `&` process of its block ran, and still running 3 s after that
-   process ended, gets SIGINT (the hand-started autopilot waits for a plant forever; the README says to Ctrl-C
-   it) and must exit 0.
-5. `make` lines are skipped (CI runs `make test`; `make fly` is the first `sitl fly` line).
-6. the Docker blocks (those with a `docker` command) are skipped here: tests/test_compose.py runs the offline
+4. `make` lines are skipped (CI runs `make test`; `make fly` is the first `sitl fly` line).
+5. the Docker blocks (those with a `docker` command) are skipped here: tests/test_compose.py runs the offline
    block's commands against the real engine (the registry block cannot run on a machine without a registry).
 
 `sh` blocks are run line by line with bash; in a plain block, each `$ COMMAND` line is run and the next line
@@ -48,7 +45,6 @@ MAX_DURATION_S = 2.0
 SEEDS = 2
 SPEED_FACTOR = 4
 FIRST_LINE_S = 20.0
-CTRL_C_GRACE_S = 3.0
 COMMAND_TIMEOUT_S = 240.0
 
 
@@ -108,9 +104,8 @@ class Shell:
                     background.append((code, proc, not code.endswith("&")))
                     _first_line(proc, 2.0 if re.search(r"\bsitl monitor\b", code) else FIRST_LINE_S)
                     continue
-                running = [p for c, p, ctrl_c in background if not ctrl_c and p.poll() is None]
                 proc = self.start(code)
-                out = _finish(proc, code, running)
+                out = _finish(proc, code)
                 self.note(code, proc, out)
                 assert proc.returncode == 0, f"{code}\n-> exit status {proc.returncode}\n{out[-3000:]}"
             for code, proc, ctrl_c in reversed(background):
@@ -147,10 +142,9 @@ def _first_line(proc: subprocess.Popen, timeout_s: float) -> None:
     sel.close()
 
 
-def _finish(proc: subprocess.Popen, code: str, ampersand: list[subprocess.Popen]) -> str:
-    """Wait for a foreground command (rule 4 for one started beside a `&` process); its output."""
+def _finish(proc: subprocess.Popen, code: str) -> str:
+    """Wait for a foreground command; its output."""
     deadline = time.monotonic() + COMMAND_TIMEOUT_S
-    ended_at = None
     while True:
         try:
             out, _ = proc.communicate(timeout=0.2)  # keeps reading: a chatty command never blocks on its pipe
@@ -160,11 +154,6 @@ def _finish(proc: subprocess.Popen, code: str, ampersand: list[subprocess.Popen]
         if time.monotonic() > deadline:
             os.killpg(proc.pid, signal.SIGKILL)
             pytest.fail(f"{code}: still running after {COMMAND_TIMEOUT_S:g} s")
-        if ampersand and all(p.poll() is not None for p in ampersand):
-            ended_at = ended_at or time.monotonic()
-            if time.monotonic() - ended_at > CTRL_C_GRACE_S:  # rule 4: the reader presses Ctrl-C
-                os.killpg(proc.pid, signal.SIGINT)
-                ampersand = []
 
 
 @pytest.fixture(scope="module")
@@ -193,7 +182,7 @@ def test_every_readme_command_block_works_as_written(clone):
     ran = 0
     for lang, lines in blocks(text):
         if lang == "sh" and any(re.match(r"\s*docker(-compose)?\s", line) for line in lines):
-            continue  # rule 6
+            continue  # rule 5
         if lang == "sh":
             shell.run_block(lines)
             ran += 1

@@ -75,16 +75,19 @@ class InProcessFlight:
         self.k = 0
         self._dt = 1.0 / self.rate_hz
 
-    def tick(self) -> None:
-        """Sample the sensors at t_k, fly the vehicle's tick, integrate the plant over [t_k, t_k+1]."""
+    def tick(self, sensors_ok: bool = True) -> None:
+        """Sample the sensors at t_k, fly the vehicle's tick, integrate the plant over [t_k, t_k+1].
+
+        ``sensors_ok`` False: the tick's sample is lost (the vehicle gets none, as when the HIL link rejects one) —
+        sensor dropouts for fault studies."""
         k, plant = self.k, self.plant
         t_us = int(round(k * 1e6 / self.rate_hz))
         t = k * self._dt
         truth = plant.truth
         meas = plant.measure()
-        sample = HilSample(t_us, Measurement(t_s=t, position_ned_m=meas.position_ned_m, euler_rad=meas.euler_rad,
-                                             gyro_rad_s=meas.gyro_rad_s, accel_mps2=meas.accel_mps2),
-                           gps=gps_fix(meas, t) if meas.gps_new_fix else None)
+        measurement = Measurement(t_s=t, position_ned_m=meas.position_ned_m, euler_rad=meas.euler_rad,
+                                  gyro_rad_s=meas.gyro_rad_s, accel_mps2=meas.accel_mps2) if sensors_ok else None
+        sample = HilSample(t_us, measurement, gps=gps_fix(meas, t) if meas.gps_new_fix and sensors_ok else None)
         act = self.core.hil_tick(sample)
         cmd = act.motor_speeds_rad_s if act.armed else (0.0, 0.0, 0.0, 0.0)
         stepped = plant.step(cmd)
@@ -92,6 +95,13 @@ class InProcessFlight:
         if self.keep_ticks:
             self.plant_ticks.append(PlantTick(t_us, truth, stepped, cmd, act.armed, False, meas))
         self.k = k + 1
+
+    def restart_plant(self) -> None:
+        """The plant starts its flight over (t = 0, on the ground), as a restarted plant process marks it: the vehicle
+        core builds a new vehicle (HilLink.hil_reset's path)."""
+        self.plant.reset()
+        self.k = 0
+        self.core.hil_reset()
 
     def record(self) -> FlightRecord:
         """The flight so far as the metrics and plots read it (the same columns the two processes log)."""

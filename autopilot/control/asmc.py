@@ -44,9 +44,9 @@ class AdaptiveGain(Stateful):
     def reset(self) -> None:
         self.value = self.k_min
 
-    def import_state(self, state) -> None:
+    def _apply_state(self, state) -> None:
         """The carried-over gain, but never below this law's own k_min."""
-        super().import_state(state)
+        super()._apply_state(state)
         self.value = max(float(self.value), self.k_min)
 
     def step(self, sigma: float, dt: float) -> float:

@@ -30,21 +30,39 @@ class Stateful:
         return out
 
     def import_state(self, state: dict[str, Any]) -> None:
-        if state.get("type") != type(self).__name__:
-            raise StateMismatch(f"{type(self).__name__}: cannot take the state of a {state.get('type')}")
-        for name in self.PARTS:  # check the whole structure before anything is changed
+        """Take ``state`` (from :meth:`export_state` of a part built alike); the whole tree is checked first, so a
+        state that does not fit changes nothing."""
+        self.check_state(state)
+        self._apply_state(state)
+
+    def check_state(self, state: dict[str, Any]) -> None:
+        """Raise :class:`StateMismatch` unless ``state`` fits this part, all the way down."""
+        if not isinstance(state, dict) or state.get("type") != type(self).__name__:
+            got = state.get("type") if isinstance(state, dict) else type(state).__name__
+            raise StateMismatch(f"{type(self).__name__}: cannot take the state of a {got}")
+        missing = [n for n in (*self.STATE, *self.PARTS) if n not in state]
+        if missing:
+            raise StateMismatch(f"{type(self).__name__}: state lacks {', '.join(missing)}")
+        for name in self.PARTS:
             part, sub = getattr(self, name), state[name]
-            if isinstance(part, (list, tuple)) and len(part) != len(sub):
-                raise StateMismatch(f"{type(self).__name__}.{name}: {len(sub)} parts for {len(part)}")
+            if isinstance(part, (list, tuple)):
+                if len(part) != len(sub):
+                    raise StateMismatch(f"{type(self).__name__}.{name}: {len(sub)} parts for {len(part)}")
+                for p, s in zip(part, sub):
+                    p.check_state(s)
+            else:
+                part.check_state(sub)
+
+    def _apply_state(self, state: dict[str, Any]) -> None:
         for name in self.STATE:
             setattr(self, name, state[name])
         for name in self.PARTS:
             part, sub = getattr(self, name), state[name]
             if isinstance(part, (list, tuple)):
                 for p, s in zip(part, sub):
-                    p.import_state(s)
+                    p._apply_state(s)
             else:
-                part.import_state(sub)
+                part._apply_state(sub)
 
 
 __all__ = ["Stateful", "StateMismatch"]

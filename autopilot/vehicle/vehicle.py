@@ -8,9 +8,9 @@ rejected or the stream is gone) and returns the four motor speeds:
 2. :meth:`Commander.update` gives the :class:`Setpoint` (the active flight mode's reference and output);
 3. the Setpoint's output is applied (docs/commander.md, "What the vehicle does with a Setpoint"):
    OFF → motors stopped, IDLE → motors at ``vehicle.idle_speed_fraction`` of Ω_max, CLOSED_LOOP → the controller
-   flies ``reference``, OPEN_LOOP → level (zero torque) at ``open_loop_thrust_n``. While OFF or IDLE the
+   flies ``reference``, OPEN_LOOP → level (zero torque) at ``open_loop_thrust_n``. While OFF, IDLE or OPEN_LOOP the
    controller still runs on the measurement with its output discarded ("observe"), so the estimate stays live on
-   the ground (its observers start from the first measurement, so no start-up transient reads as motion); on
+   the ground (and a faulted controller can show it works again) (its observers start from the first measurement, so no start-up transient reads as motion); on
    every entry into CLOSED_LOOP its observers start from the estimate (z1, z2 of the last step, z3 = 0) — or,
    when the mode asks for it (a scripted scenario), the controller restarts from its configured initial state,
    as in the paper;
@@ -320,19 +320,18 @@ class Vehicle:
             self._thrust_n = cmd.thrust_n
             return cmd.motor_speeds_rad_s
         self._closed_cmd = None
+        if meas is not None:  # OFF / IDLE / OPEN_LOOP: observe (the estimate stays live), output discarded
+            if self._diag is None:  # nothing observed yet (start, or after a gap): from the measurement
+                self._observers_from_estimate(meas)
+            self._step_controller(t, meas, sp)  # (also how a faulted controller shows it works again)
         if out is Output.OPEN_LOOP:
             self._thrust_n = sp.open_loop_thrust_n
             motors = self.allocator.allocate(sp.open_loop_thrust_n, 0.0, 0.0, 0.0)[0]
-        else:  # OFF / IDLE: observe (the estimate stays live), output discarded
-            if meas is not None:
-                if self._diag is None:  # nothing observed yet (start, or after a gap): from the measurement
-                    self._observers_from_estimate(meas)
-                self._step_controller(t, meas, sp)
-            if out is Output.IDLE:
-                motors = self._idle_motors()
-                self._thrust_n = float(v.thrust_coeff * sum(w * w for w in motors))
-            else:
-                motors, self._thrust_n = _MOTORS_OFF, 0.0
+        elif out is Output.IDLE:
+            motors = self._idle_motors()
+            self._thrust_n = float(v.thrust_coeff * sum(w * w for w in motors))
+        else:
+            motors, self._thrust_n = _MOTORS_OFF, 0.0
         diag = self._command.diagnostics if self._command is not None else NO_DIAGNOSTICS
         self._command = Command(tuple(motors), self._thrust_n, _ZEROS3, diag)  # what was sent, logged as such
         return motors

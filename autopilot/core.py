@@ -128,9 +128,9 @@ class VehicleCore:
                                    v.wind.wind_ned_mps if v.commander.nav.in_air else None)
         self._last_act = Actuation(step.motor_speeds_rad_s, step.armed)
         if self.scenario is not None:
-            flown = v.commander.scenario_time_s  # seconds of the scenario flown, at this tick
-            if v.commander.scenario_finished or (flown is not None and
-                                                 flown + self._period_s >= self.scenario.duration_s - 1e-9):
+            c = v.commander
+            flown = c.scenario_time_s  # seconds of the scenario flown, at this tick
+            if c.scenario_finished or (flown is not None and flown + self._period_s >= self.scenario.duration_s - 1e-9):
                 self.done = True
         return self._last_act
 

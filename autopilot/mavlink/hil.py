@@ -37,8 +37,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, NamedTuple, Protocol
 
 import numpy as np
 
@@ -78,10 +77,9 @@ assert (HIL_ACTUATOR_CONTROLS.index("flags"), HIL_ACTUATOR_CONTROLS.index("contr
         HIL_ACTUATOR_CONTROLS.index("mode")) == (1, 2, 18)
 
 
-@dataclass
-class HilSample:
-    """One control tick's inputs. ``measurement`` is None when the sample was rejected (see ``rejected``);
-    ``gps`` is the GPS fix (HIL_GPS) that arrived with this tick, if one did."""
+class HilSample(NamedTuple):
+    """One control tick's inputs (a per-tick message). ``measurement`` is None when the sample was rejected (see
+    ``rejected``); ``gps`` is the GPS fix (HIL_GPS) that arrived with this tick, if one did."""
 
     time_usec: int
     measurement: Measurement | None
@@ -89,8 +87,7 @@ class HilSample:
     gps: GpsFix | None = None
 
 
-@dataclass
-class Actuation:
+class Actuation(NamedTuple):
     """What the client flies this tick: four motor speeds (rad/s, eq 13 numbering) and the arming state."""
 
     motor_speeds_rad_s: tuple[float, float, float, float] | np.ndarray

@@ -62,6 +62,7 @@ class Commander:
         self._scenario_pending = False
         self._scenario_waiting: str | None = None  # the pre-arm failure last announced while it waits
         self.scenario_finished = False
+        self._scenario_task: OffboardMode | None = None  # the Offboard mode object flying the scenario
         self._takeoff_alt_m = config.commander.takeoff_alt_m
         self._flown = False  # in the air since arming
         self._ground_since_s: float | None = None
@@ -93,10 +94,8 @@ class Commander:
     @property
     def scenario_time_s(self) -> float | None:
         """Seconds of the scripted scenario flown (at the last tick), None when Offboard is not flying one."""
-        task = self.task
-        if self.armed and isinstance(task, OffboardMode) and task.source is self.offboard_source:
-            return task.t_rel_s
-        return None
+        task = self._scenario_task
+        return task.t_rel_s if task is not None and task is self.task and self.armed else None
 
     @property
     def in_air(self) -> bool:
@@ -147,44 +146,56 @@ class Commander:
         nav.t, nav.estimate, self._inputs = t_s, estimate, inputs
         if nav.home_ned_m is None and math.isfinite(sum(estimate.position_ned_m)):
             nav.home_ned_m = np.array(estimate.position_ned_m, dtype=float)
-        if nav.in_air and self.task.output is _CLOSED_LOOP and dt > 0.0:
+        armed, task = self.armed, self.task
+        # the hover thrust: learned in a steady closed-loop hover
+        if nav.in_air and task.output is _CLOSED_LOOP and dt > 0.0:
             v = estimate.velocity_ned_mps
             speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
             if speed < MAX_SPEED_MPS:  # a hover, if the reference does not accelerate either
                 ax, ay, az = self._last_reference.acceleration_ned_mps2
                 self.hover.update(dt, inputs.thrust_n, speed, math.sqrt(ax * ax + ay * ay + az * az))
+        # landed state
         was_landed = self.landed.landed
-        landed = self.landed.update(t_s, armed=self.armed, position_ned_m=estimate.position_ned_m,
-                                    velocity_ned_mps=estimate.velocity_ned_mps, thrust_n=inputs.thrust_n,
-                                    hover_thrust_n=self.hover.thrust_n, home_z_m=nav.home_z_m)
-        nav.in_air = in_air = self.armed and not landed
+        landed = self.landed.update(t_s, armed, estimate.position_ned_m, estimate.velocity_ned_mps, inputs.thrust_n,
+                                    self.hover.thrust_n, nav.home_z_m)
+        nav.in_air = in_air = armed and not landed
         if in_air:
             self._flown = True
-        self._apply_failsafes()
-        if self.armed and landed and not was_landed and not self.task.on_ground \
-                and self.task.output is not _OPEN_LOOP:
+        # failsafes (usually nothing to do)
+        events = self.failsafe.update(inputs.gcs_link_alive, inputs.sensors_alive, inputs.battery_remaining, armed,
+                                      in_air, inputs.control_alive)
+        if events or self.mode is _DESCEND:
+            self._apply_failsafes(events)
+        # touchdown: the mode decides what it means
+        if self.armed and landed and not was_landed and self.task.output is _CLOSED_LOOP:
             nav.announce(INFO, "Touchdown")
             self._follow(self.task.on_touchdown(nav))
         if self._scenario_pending:
             self._start_scenario()
+        # the active mode
         if self.armed:
             transition = self.task.on_active(nav)
             if transition is not None:
                 self._follow(transition)
-            if self.task.on_ground:
-                self._auto_disarm()
-        self._ground_since_s = self._ground_since_s if self.armed and self.task.on_ground else None
+        if self.armed and self.task.output is _IDLE:
+            self._auto_disarm()
+        else:
+            self._ground_since_s = None
         return self._setpoint()
 
     def _setpoint(self) -> Setpoint:
         nav, task = self.nav, self.task
-        output = task.output if self.armed else _OFF
-        if output is _OFF or output is _IDLE:  # the reference waits where the vehicle is
+        if self.armed:
+            output = task.output
+            if output is _IDLE:  # the reference waits where the vehicle is
+                nav.rest_at_estimate()
+        else:
+            output = _OFF
             nav.rest_at_estimate()
         self._last_reference = ref = task.reference(nav)
         events, nav.events = nav.events, []
-        return Setpoint(self.armed, output, ref, task.open_loop_thrust_n(nav), self.mode, self.landed_state,
-                        self.system_status, events, task.observers_from_config)
+        return Setpoint(self.armed, output, ref, task.open_loop_thrust_n(nav) if output is _OPEN_LOOP else 0.0,
+                        self.mode, self.landed_state, self.system_status, events, task.observers_from_config)
 
     def mission_progress(self) -> MissionProgress:
         """Where the mission is (MISSION_CURRENT), with the MISSION_ITEM_REACHED seqs not yet drained."""
@@ -202,14 +213,9 @@ class Commander:
             self.scenario_finished = True
         self._enter(transition)
 
-    def _apply_failsafes(self) -> None:
+    def _apply_failsafes(self, events) -> None:
+        """Announce the failsafe events of this tick and carry out the strongest action asked for."""
         inputs, nav = self._inputs, self.nav
-        events = self.failsafe.update(gcs_link_alive=inputs.gcs_link_alive, sensors_alive=inputs.sensors_alive,
-                                      control_alive=inputs.control_alive,
-                                      battery_remaining=inputs.battery_remaining, armed=self.armed,
-                                      in_air=nav.in_air)
-        if not events and self.mode is not _DESCEND:
-            return  # the usual tick
         action = FailsafeAction.NONE
         for ev in events:
             nav.announce(ev.severity, ev.text)
@@ -233,7 +239,7 @@ class Commander:
     def _auto_disarm(self) -> None:
         """Disarm after disarm_land_s waiting on the ground after a flight or a landing (disarm_preflight_s if
         it never flew)."""
-        if not (self.armed and self.task.on_ground and self.landed.landed):
+        if not self.landed.landed:
             self._ground_since_s = None
             return
         t = self.nav.t
@@ -365,6 +371,7 @@ class Commander:
             return
         if self.arm() == ACCEPTED:
             self._scenario_pending = False
+            self._scenario_task = self.task
             self.nav.announce(INFO, f"Scenario {self.offboard_source.name} started")
 
     # ====================================================================================== commands

@@ -56,7 +56,7 @@ class FailsafeMonitor:
         self.battery_level = 0  # 0 ok, 1 low, 2 critical
         self._pending = {"gcs": False, "sensors": False, "control": False}  # actions waiting for armed/flying
 
-    def update(self, *, gcs_link_alive: bool, sensors_alive: bool, battery_remaining: float, armed: bool,
+    def update(self, gcs_link_alive: bool, sensors_alive: bool, battery_remaining: float, armed: bool,
                in_air: bool, control_alive: bool = True) -> list[FailsafeEvent]:
         """Events of this tick (usually none)."""
         if (sensors_alive and control_alive and not (self.sensors_lost or self.control_lost)

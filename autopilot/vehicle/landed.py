@@ -29,8 +29,8 @@ class LandedDetector:
         self.ground_z_m = float(ground_z_m)
         self._since_s = None
 
-    def update(self, t_s: float, *, armed: bool, position_ned_m: np.ndarray, velocity_ned_mps: np.ndarray,
-               thrust_n: float, hover_thrust_n: float, home_z_m: float) -> bool:
+    def update(self, t_s: float, armed: bool, position_ned_m, velocity_ned_mps, thrust_n: float,
+               hover_thrust_n: float, home_z_m: float) -> bool:
         """Advance to ``t_s``; returns ``landed``."""
         z = float(position_ned_m[2])
         p = self.params

@@ -27,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -123,9 +123,8 @@ def _start_observers(controller: Any, z1, z2) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- the vehicle
-@dataclass
-class VehicleStep:
-    """What one tick sends to the motors."""
+class VehicleStep(NamedTuple):
+    """What one tick sends to the motors (a per-tick message)."""
 
     motor_speeds_rad_s: tuple[float, float, float, float]  # eq 13 numbering
     armed: bool

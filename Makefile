@@ -32,8 +32,12 @@ images: $(STAMP) sysdeps  ## the Docker images without a registry: Debian base +
 test: $(STAMP) sysdeps  ## the test suite
 	$(BIN)/python -m pytest -q
 
-bench: $(STAMP)  ## benchmarks that print figures (not part of the test suite)
+AGAINST ?= HEAD~1
+bench: $(STAMP)  ## benchmarks that print figures (not part of the test suite), then this tree against AGAINST
 	$(BIN)/python -m benchmarks.run
+	@if git rev-parse -q --verify '$(AGAINST)^{commit}' >/dev/null 2>&1; then \
+	  $(BIN)/python -m benchmarks.against '$(AGAINST)'; \
+	else echo "note: no commit $(AGAINST) here (a shallow clone?): no side-by-side run; make bench AGAINST=<rev>"; fi
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -240,11 +240,19 @@ class GuidanceParams:
     face_along_track: bool = True  # MPC_YAW_MODE 0: head towards the waypoint when it gives no yaw
     yaw_track_min_dist_m: float = 2.0  # shorter legs keep the heading
     acceptance_radius_m: float = 1.0  # NAV_ACC_RAD, for items that give none
+    # streamed setpoints (Offboard, Position mode sticks, Orbit: autopilot/guidance/tracking.py)
+    jerk_max_mps3: float = 4.0  # MPC_JERK_AUTO: how fast the tracked reference's acceleration may change
+    stick_deadzone: float = 0.1  # MPC_HOLD_DZ: stick deflection (fraction of full) read as centred
+    orbit_radius_max_m: float = 1000.0  # MC_ORBIT_RAD_MAX
+    orbit_speed_mps: float = 1.0  # DO_ORBIT's speed when it gives none (PX4's FlightTaskOrbit default)
 
     def validate(self) -> None:
         check_positive(self, "cruise_speed_mps", "max_speed_mps", "climb_speed_mps", "descent_speed_mps",
                        "acc_hor_mps2", "acc_vert_mps2", "yaw_rate_max_rad_s", "yaw_acc_max_rad_s2",
-                       "acceptance_radius_m")
+                       "acceptance_radius_m", "jerk_max_mps3", "orbit_radius_max_m", "orbit_speed_mps")
+        check(0.0 <= self.stick_deadzone < 0.5, "stick_deadzone", "must be in [0, 0.5)", self.stick_deadzone)
+        check(self.orbit_radius_max_m >= 1.0, "orbit_radius_max_m", "must be >= 1 m (the smallest orbit)",
+              self.orbit_radius_max_m)
         check_positive(self, "yaw_track_min_dist_m", allow_zero=True)
         check(self.cruise_speed_mps <= self.max_speed_mps, "cruise_speed_mps", "must not exceed max_speed_mps",
               self.cruise_speed_mps)
@@ -293,6 +301,10 @@ class FailsafeParams:
     battery_low: float = 0.15  # remaining fraction: warning, arming refused, BAT_LOW_THR
     battery_critical: float = 0.07  # remaining fraction: battery_action, BAT_CRIT_THR
     battery_action: int = 2  # at critical: 0 warn, 1 hold, 2 return, 3 land
+    offboard_loss_timeout_s: float = 1.0  # newest offboard setpoint older than this: stream lost, COM_OF_LOSS_T
+    offboard_loss_action: int = 1  # COM_OBL_RC_ACT (here in NAV_DLL_ACT numbering): 0 none, 1 hold, 2 return, 3 land
+    manual_loss_timeout_s: float = 0.5  # no MANUAL_CONTROL this long: sticks lost, COM_RC_LOSS_T
+    manual_loss_action: int = 2  # NAV_RCL_ACT (in Position mode): 0 none, 1 hold, 2 return, 3 land
 
     def validate(self) -> None:
         check_positive(self, "gcs_loss_timeout_s", "sensor_timeout_s", "sensor_loss_descent_mps",
@@ -301,6 +313,10 @@ class FailsafeParams:
               self.gcs_loss_action)
         check(self.battery_action in FAILSAFE_ACTIONS, "battery_action", "must be 0 warn, 1 hold, 2 return or 3 land",
               self.battery_action)
+        check_positive(self, "offboard_loss_timeout_s", "manual_loss_timeout_s")
+        for name in ("offboard_loss_action", "manual_loss_action"):
+            check(getattr(self, name) in FAILSAFE_ACTIONS, name, "must be 0 none, 1 hold, 2 return or 3 land",
+                  getattr(self, name))
         check(self.sensor_loss_thrust_step < 0.5, "sensor_loss_thrust_step", "must be < 0.5",
               self.sensor_loss_thrust_step)
         check(0.0 <= self.battery_critical < self.battery_low < 1.0, "battery_low",

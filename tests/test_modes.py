@@ -11,13 +11,14 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.config import load_config
-from autopilot.vehicle.commander import ACCEPTED, DENIED, Commander, CommanderInputs, VehicleEstimate
+from autopilot.vehicle.commander import (ACCEPTED, DENIED, TEMPORARILY_REJECTED, Commander, CommanderInputs,
+                                        VehicleEstimate)
 from autopilot.vehicle.modes import (SELECTABLE_MODES, FlightMode, Px4AutoSubMode, Px4MainMode, base_mode,
                                      decode_custom_mode, encode_custom_mode, mode_from_name, mode_from_px4)
 
 PYMAVLINK_NAMES = {FlightMode.HOLD: "LOITER", FlightMode.TAKEOFF: "TAKEOFF", FlightMode.MISSION: "MISSION",
                    FlightMode.RETURN: "RTL", FlightMode.LAND: "LAND", FlightMode.DESCEND: "LAND",
-                   FlightMode.OFFBOARD: "OFFBOARD"}
+                   FlightMode.OFFBOARD: "OFFBOARD", FlightMode.POSCTL: "POSCTL", FlightMode.ORBIT: "POSCTL"}
 
 
 def test_custom_mode_layout_is_px4s():
@@ -34,13 +35,13 @@ def test_round_trip_and_pymavlink_decoding(mode):
     main, sub = decode_custom_mode(mode.custom_mode)
     assert (main, sub) == (mode.main_mode, mode.sub_mode)
     assert encode_custom_mode(main, sub) == mode.custom_mode
-    # DESCEND reports as AUTO.LAND; OFFBOARD is entered by the vehicle's own scenario, not by a mode code
-    expected = {FlightMode.DESCEND: FlightMode.LAND, FlightMode.OFFBOARD: None}.get(mode, mode)
+    # DESCEND reports as AUTO.LAND; ORBIT (POSCTL sub-mode 1) is entered by DO_ORBIT only, not by a mode code
+    expected = {FlightMode.DESCEND: FlightMode.LAND, FlightMode.ORBIT: None}.get(mode, mode)
     assert mode_from_px4(main, sub) is expected
-    # pymavlink/MAVProxy: same numbers in its px4_map, same name back from a HEARTBEAT
+    # pymavlink/MAVProxy: same numbers in its px4_map, same name back from a HEARTBEAT (ORBIT reads as POSCTL)
     name = PYMAVLINK_NAMES[mode]
     flags, px4_main, px4_sub = mavutil.px4_map[name]
-    assert (px4_main, px4_sub) == (main, sub)
+    assert (px4_main, px4_sub) == (main, 0 if mode is FlightMode.ORBIT else sub)
     assert mavutil.interpret_px4_mode(base_mode(True), mode.custom_mode) == name
     assert flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 
@@ -50,8 +51,8 @@ def test_names_and_unsupported_codes():
         for name in (mode.px4_name, mode.mavsdk_name, mode.name, mode.px4_name.lower()):
             assert mode_from_name(name) is mode
     assert mode_from_name("RTL") is FlightMode.RETURN and mode_from_name("loiter") is FlightMode.HOLD
-    assert mode_from_name("POSCTL") is None and mode_from_name("descend") is None
-    assert mode_from_px4(Px4MainMode.OFFBOARD, 0) is None
+    assert mode_from_name("POSCTL") is FlightMode.POSCTL and mode_from_name("descend") is None
+    assert mode_from_px4(Px4MainMode.OFFBOARD, 0) is FlightMode.OFFBOARD
     assert mode_from_px4(Px4MainMode.AUTO, Px4AutoSubMode.READY) is None
     with pytest.raises(ValueError, match="main_mode"):
         encode_custom_mode(300, 0)
@@ -72,7 +73,8 @@ def test_set_mode_as_mavsdk_sends_it():
     assert cmd.set_mode(1.0, 4.0, 5.0) == ACCEPTED and cmd.mode is FlightMode.RETURN
     assert cmd.set_mode(129.0, 4.0, 3.0) == ACCEPTED and cmd.mode is FlightMode.HOLD
     assert cmd.set_mode(1.0, 4.0, 4.0) == DENIED and cmd.mode is FlightMode.HOLD  # no mission uploaded
-    assert cmd.set_mode(1.0, 6.0, 0.0) == DENIED  # OFFBOARD: not implemented
+    assert cmd.set_mode(1.0, 6.0, 0.0) == TEMPORARILY_REJECTED  # OFFBOARD: no setpoints streaming
+    assert cmd.set_mode(1.0, 3.0, 0.0) == TEMPORARILY_REJECTED  # POSCTL: no MANUAL_CONTROL
     assert cmd.set_mode(0.0, 4.0, 5.0) == DENIED  # no custom-mode flag
     assert cmd.set_mode(float("nan"), 4.0, 5.0) == DENIED
 
@@ -139,7 +141,7 @@ def test_mavsdk_decodes_and_sets_modes_over_udp():
             vehicle.custom_mode = mode.custom_mode
             want = MavsdkMode[{"Hold": "HOLD", "Takeoff": "TAKEOFF", "Mission": "MISSION",
                                "ReturnToLaunch": "RETURN_TO_LAUNCH", "Land": "LAND",
-                               "Offboard": "OFFBOARD"}[mode.mavsdk_name]]
+                               "Offboard": "OFFBOARD", "Posctl": "POSCTL"}[mode.mavsdk_name]]
             assert _wait_for(lambda: telemetry.flight_mode() == want), (mode, telemetry.flight_mode())
         # MAVSDK's mode changes, decoded by the commander
         cmd = _commander_on_ground()

@@ -25,7 +25,7 @@ from autopilot.control.asmc import (AdaptiveGain, ASMCLaw, AttitudeLaw, CommandF
 from autopilot.control.fxteso import ExtendedStateObserver, fxteso_for_channel
 from autopilot.control.neso import neso_for_channel
 from autopilot.control.state import Stateful
-from autopilot.control.types import Command, ControllerDiagnostics, Measurement, Reference
+from autopilot.control.types import AttitudeTarget, Command, ControllerDiagnostics, Measurement, Reference
 from sitl_common.config import ConfigError
 
 #: A gap between two samples longer than this many control periods is integrated as this many.
@@ -127,7 +127,33 @@ class CascadeController(Stateful):
         self._bu = (0.0,) * 6
 
     def update(self, t: float, meas: Measurement, ref: Reference) -> Command:
-        t, pos, (roll, pitch, yaw), rpos, rvel, racc, yaw_ref = _inputs(t, meas, ref)
+        t, pos, euler, rpos, rvel, racc, yaw_ref = _inputs(t, meas, ref)
+        est, dt = self._observe(t, pos, euler)
+        att = est[3:]
+        thrust, roll_d, pitch_d = self.position.update(est[:3], tuple(zip(rpos, rvel, racc)),
+                                                       (att[0][0], att[1][0], att[2][0]), dt)
+        return self._attitude_and_motors(est, dt, thrust, roll_d, pitch_d, yaw_ref)
+
+    def update_attitude(self, t: float, meas: Measurement, target: AttitudeTarget) -> Command:
+        """One tick flying an attitude setpoint (Offboard SET_ATTITUDE_TARGET): the observers as in
+        :meth:`update`, the position law skipped; the desired roll and pitch (limited to the maximum tilt) go
+        through the command filters to the attitude law (eq 45), the thrust (limited) straight to the motors."""
+        t, pos, euler = (_scalar(t, "t"), _vec3(meas.position_ned_m, "measurement.position_ned_m"),
+                         _vec3(meas.euler_rad, "measurement.euler_rad"))
+        roll_d, pitch_d, yaw_d, yaw_rate_d, thrust = (
+            _scalar(getattr(target, f), f"attitude_target.{f}")
+            for f in ("roll_rad", "pitch_rad", "yaw_rad", "yaw_rate_rad_s", "thrust_n"))
+        est, dt = self._observe(t, pos, euler)
+        law = self.position
+        lim = law.max_tilt
+        return self._attitude_and_motors(est, dt, min(max(thrust, law.t_min), law.t_max),
+                                         min(max(roll_d, -lim), lim), min(max(pitch_d, -lim), lim),
+                                         (yaw_d, yaw_rate_d, 0.0))
+
+    def _observe(self, t: float, pos, euler) -> tuple[list, float]:
+        """Advance the six observers to ``t`` with the measured position and attitude: ((ẑ1, ẑ2, ẑ3) per
+        channel, the period integrated)."""
+        roll, pitch, yaw = euler
         obs = self.observers
         if self._t_prev is None:
             dt = self.dt
@@ -148,15 +174,17 @@ class CascadeController(Stateful):
             ys = (pos[0], pos[1], pos[2], roll, pitch, self._yaw_unwrapped)
             est = [o.update(y, bu, dt) for o, y, bu in zip(obs, ys, self._bu)]
         self._t_prev = t
+        return est, dt
 
+    def _attitude_and_motors(self, est, dt: float, thrust: float, roll_d: float, pitch_d: float,
+                             yaw_ref) -> Command:
+        """Attitude law and allocation; then b̂u_k for the coming period: the wrench the motors will produce,
+        the attitude estimate at t_k."""
         att = est[3:]
         roll_h, pitch_h, yaw_h = att[0][0], att[1][0], att[2][0]
-        thrust, roll_d, pitch_d = self.position.update(est[:3], tuple(zip(rpos, rvel, racc)),
-                                                       (roll_h, pitch_h, yaw_h), dt)
         tau = self.attitude.update(att, roll_d, pitch_d, yaw_ref, dt)
         omega, (t_a, tr_a, tp_a, ty_a) = self.allocator.allocate(thrust, tau[0], tau[1], tau[2])
 
-        # b̂u_k for the coming period: the wrench the motors will produce, the attitude estimate at t_k
         cr, sr = math.cos(roll_h), math.sin(roll_h)
         cp, sp = math.cos(pitch_h), math.sin(pitch_h)
         cy, sy = math.cos(yaw_h), math.sin(yaw_h)

@@ -41,6 +41,18 @@ class Reference:
     yaw_acc_rad_s2: float = 0.0
 
 
+@dataclass(slots=True)
+class AttitudeTarget:
+    """An attitude setpoint that bypasses the position law (Offboard SET_ATTITUDE_TARGET): desired roll and pitch
+    (through the command filters, as the position law's), the yaw reference and the collective thrust."""
+
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    yaw_rate_rad_s: float
+    thrust_n: float
+
+
 Six = tuple[float, float, float, float, float, float]
 _ZEROS6: Six = (0.0,) * 6
 

@@ -30,6 +30,7 @@ from autopilot.mavlink.commands import CommandRequest, CommandService
 from autopilot.mavlink.missions import MissionService
 from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
+from autopilot.mavlink.setpoints import SetpointService
 from autopilot.mavlink.telemetry import TelemetryService
 from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, parse_host_port,
                                       resolve_ipv4)
@@ -280,8 +281,10 @@ class GroundStationLink:
                                           mission_current=self.missions.current_message, status=self._sys_status)
         self.telemetry.register_commands(self.commands, clock)
         register_vehicle_commands(self.commands, vehicle, self.missions)
+        self.setpoints = SetpointService(vehicle)  # offboard setpoints, MANUAL_CONTROL, DO_ORBIT
+        self.setpoints.register_commands(self.commands)
         self.router = router
-        for service in (self, self.params, self.missions, self.commands, self.telemetry):
+        for service in (self, self.params, self.missions, self.commands, self.telemetry, self.setpoints):
             router.add(service)
         self._snap_key: tuple | None = None
         self._snap: VehicleSnapshot | None = None

@@ -26,9 +26,13 @@ from autopilot.vehicle.landed import LandedDetector
 from autopilot.vehicle.mission import MissionExecutor, MissionState, whole_number
 from autopilot.vehicle.modes import FlightMode, mode_from_px4
 from autopilot.vehicle.navigator import (DISARM, DescendMode, HoldMode, LandMode, MissionMode, Navigator,
-                                         NavigatorMode, OffboardMode, ReferenceSource, ReturnMode, TakeoffMode)
+                                         NavigatorMode, OffboardMode, OrbitMode, PositionMode, ReferenceSource,
+                                         ReturnMode, SetpointStream, StreamedOffboardMode, TakeoffMode)
 from autopilot.vehicle.navigator.base import CRITICAL, INFO, WARNING
 from autopilot.vehicle.navigator.mission import MAX_ITEM_DISTANCE_M
+from autopilot.vehicle.navigator.offboard import AttitudeSetpoint, OffboardTarget, local_target
+from autopilot.vehicle.navigator.orbit import OrbitRequest, orbit_request
+from autopilot.vehicle.navigator.position import Sticks
 from autopilot.vehicle.types import CommanderInputs, MissionProgress, Output, Setpoint, VehicleEstimate
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -40,7 +44,10 @@ UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 FORCE_MAGIC = 21196
 # hot-path aliases (an Enum member looked up on its class costs more than a module global)
 _OFF, _IDLE, _CLOSED_LOOP, _OPEN_LOOP = Output.OFF, Output.IDLE, Output.CLOSED_LOOP, Output.OPEN_LOOP
-_DESCEND = FlightMode.DESCEND
+_DESCEND, _OFFBOARD, _POSCTL = FlightMode.DESCEND, FlightMode.OFFBOARD, FlightMode.POSCTL
+#: Stream-loss failsafe actions (FailsafeParams numbering, as NAV_DLL_ACT): the mode each leads to.
+_STREAM_LOSS_MODES = {1: FlightMode.HOLD, 2: FlightMode.RETURN, 3: FlightMode.LAND}
+_STREAM_LOSS_VERBS = {0: "", 1: ", holding", 2: ", returning", 3: ", landing"}
 #: Highest takeoff altitude accepted (m above home).
 MAX_TAKEOFF_ALT_M = 10_000.0
 
@@ -58,7 +65,11 @@ class Commander:
         self.armed = False
         self.mode = FlightMode.HOLD
         self.task: NavigatorMode = HoldMode()
-        self.offboard_source: ReferenceSource | None = None
+        self.offboard_source: ReferenceSource | None = None  # a scripted scenario
+        self.offboard_stream = SetpointStream()  # a ground station's offboard setpoints (OffboardTarget)
+        self.sticks = SetpointStream()  # MANUAL_CONTROL (Sticks)
+        self._orbit: OrbitRequest | None = None
+        self._stream_warned = False  # a stream loss with action "none" was announced
         self._scenario_pending = False
         self._scenario_waiting: str | None = None  # the pre-arm failure last announced while it waits
         self.scenario_finished = False
@@ -161,6 +172,8 @@ class Commander:
         if in_air:
             self._flown = True
         self._apply_failsafes()
+        if self.mode is _OFFBOARD or self.mode is _POSCTL:
+            self._stream_failsafes()
         if self.armed and landed and not was_landed and not self.task.on_ground \
                 and self.task.output is not _OPEN_LOOP:
             nav.announce(INFO, "Touchdown")
@@ -184,7 +197,8 @@ class Commander:
         self._last_reference = ref = task.reference(nav)
         events, nav.events = nav.events, []
         return Setpoint(self.armed, output, ref, task.open_loop_thrust_n(nav), self.mode, self.landed_state,
-                        self.system_status, events, task.observers_from_config)
+                        self.system_status, events, task.observers_from_config,
+                        task.attitude_target if output is _CLOSED_LOOP else None)
 
     def mission_progress(self) -> MissionProgress:
         """Where the mission is (MISSION_CURRENT), with the MISSION_ITEM_REACHED seqs not yet drained."""
@@ -251,7 +265,13 @@ class Commander:
         if mode is FlightMode.TAKEOFF:
             return TakeoffMode(self._takeoff_alt_m)
         if mode is FlightMode.OFFBOARD:
-            return OffboardMode(self.offboard_source)
+            if self.offboard_source is not None:
+                return OffboardMode(self.offboard_source)
+            return StreamedOffboardMode(self.offboard_stream)
+        if mode is FlightMode.POSCTL:
+            return PositionMode(self.sticks)
+        if mode is FlightMode.ORBIT:
+            return OrbitMode(self._orbit)
         return {FlightMode.HOLD: HoldMode, FlightMode.MISSION: MissionMode, FlightMode.RETURN: ReturnMode,
                 FlightMode.LAND: LandMode, FlightMode.DESCEND: DescendMode}[mode]()
 
@@ -285,6 +305,10 @@ class Commander:
             return "battery low"
         if self.mode is FlightMode.MISSION and not self.nav.mission.items:
             return "no mission"
+        if self.mode is _OFFBOARD and self.offboard_source is None and not self.offboard_stream.alive:
+            return "no offboard setpoints"
+        if self.mode is _POSCTL and not self.sticks.alive:
+            return "no manual control"
         return None
 
     def arm(self, force: bool = False) -> int:
@@ -306,7 +330,7 @@ class Commander:
         nav.in_air = False
         nav.rest_at_estimate()
         nav.announce(INFO, "Armed")
-        if self.mode in (FlightMode.LAND, FlightMode.RETURN, FlightMode.DESCEND):
+        if self.mode in (FlightMode.LAND, FlightMode.RETURN, FlightMode.DESCEND, FlightMode.ORBIT):
             self.mode, self.task = FlightMode.HOLD, HoldMode()
         self.task.on_activation(nav)
         return ACCEPTED
@@ -373,10 +397,16 @@ class Commander:
         nav = self.nav
         if self._busy_failsafe():
             return TEMPORARILY_REJECTED
-        if mode is FlightMode.DESCEND:
+        if mode is FlightMode.DESCEND or mode is FlightMode.ORBIT:  # (Orbit: DO_ORBIT only)
             return DENIED
-        if mode is FlightMode.OFFBOARD and self.offboard_source is None:
-            return DENIED
+        if mode is _OFFBOARD and mode is not self.mode:
+            if not self.offboard_stream.alive:  # PX4: only while setpoints stream (COM_OF_LOSS_T)
+                nav.announce(WARNING, "Offboard denied: no setpoints")
+                return TEMPORARILY_REJECTED
+            self.offboard_source = None  # the ground station's stream, not a scenario
+        if mode is _POSCTL and not self.sticks.alive:
+            nav.announce(WARNING, "Position denied: no manual control")
+            return TEMPORARILY_REJECTED
         if mode is FlightMode.MISSION and not nav.mission.items:
             nav.announce(WARNING, "Mission mode denied: no mission")
             return DENIED
@@ -488,6 +518,80 @@ class Commander:
     def change_speed(self, speed_mps: float, speed_type: int = 1) -> int:
         """DO_CHANGE_SPEED: type 0/1 horizontal, 2 climb, 3 descent; −1 keeps, −2 restores the default."""
         return ACCEPTED if self.nav.change_speed(speed_mps, speed_type) else DENIED
+
+    def orbit(self, radius_m: float, speed_mps: float = math.nan, yaw_behaviour: float = math.nan,
+              lat_deg: float = math.nan, lon_deg: float = math.nan, alt_amsl_m: float = math.nan) -> int:
+        """DO_ORBIT (p1 radius m, > 0 clockwise; p2 speed m/s; p3 ORBIT_YAW_BEHAVIOUR; p5/p6 centre; p7 AMSL):
+        switch to (or re-plan) Orbit. Only in the air; NaN keeps the orbit flown (navigator/orbit.py)."""
+        if not self.in_air or self._busy_failsafe():
+            return TEMPORARILY_REJECTED
+        previous = self.task.request if isinstance(self.task, OrbitMode) else None
+        request = orbit_request(self.nav, previous, radius_m, speed_mps, yaw_behaviour, lat_deg, lon_deg,
+                                alt_amsl_m)
+        if request is None:
+            return DENIED
+        self._orbit = request
+        if isinstance(self.task, OrbitMode):
+            self.task.start(self.nav, request)
+        else:
+            self._enter(FlightMode.ORBIT)
+        return ACCEPTED
+
+    # ====================================================================================== setpoint streams
+    def offboard_setpoint(self, frame: str, position=None, velocity=None, acceleration=None,
+                          yaw_rad: float | None = None, yaw_rate_rad_s: float | None = None) -> bool:
+        """A SET_POSITION_TARGET_* setpoint (``frame``: navigator.offboard's LOCAL, BODY, GLOBAL_AMSL, …),
+        placed in the local frame with the last tick's estimate; the newest one is flown in Offboard. False (and
+        no stream credit) when it cannot be placed."""
+        target = local_target(self.nav, frame, position, velocity, acceleration, yaw_rad, yaw_rate_rad_s)
+        if target is None:
+            return False
+        self.offboard_stream.push(target)
+        return True
+
+    def attitude_setpoint(self, euler_rad=None, body_rates_rad_s=None, thrust: float | None = None) -> bool:
+        """A SET_ATTITUDE_TARGET setpoint (attitude and/or body rates, normalised thrust 0..1)."""
+        if euler_rad is None and body_rates_rad_s is None:
+            return False
+        self.offboard_stream.push(OffboardTarget(attitude=AttitudeSetpoint(euler_rad, body_rates_rad_s, thrust)))
+        return True
+
+    def manual_input(self, x: float, y: float, z: float, r: float) -> None:
+        """One MANUAL_CONTROL sample (normalised: x, y, r in [−1, 1], throttle z in [0, 1])."""
+        self.sticks.push(Sticks(x, y, z, r))
+
+    def set_streams_alive(self, offboard: bool, sticks: bool) -> None:
+        """The MAVLink service's verdict, on its clock: the newest offboard setpoint is younger than
+        COM_OF_LOSS_T, the newest MANUAL_CONTROL younger than COM_RC_LOSS_T."""
+        self.offboard_stream.alive = offboard
+        self.sticks.alive = sticks
+
+    def _stream_failsafes(self) -> None:
+        """Offboard flying a ground station's stream, or Position its sticks: the stream stopped → in the air
+        the configured action (COM_OBL_RC_ACT / NAV_RCL_ACT), on the ground back to Hold."""
+        fp = self.config.failsafe
+        if self.mode is _OFFBOARD:
+            if self.offboard_source is not None or self.offboard_stream.alive:
+                self._stream_warned = False
+                return
+            what, action = "offboard", fp.offboard_loss_action
+        else:
+            if self.sticks.alive:
+                self._stream_warned = False
+                return
+            what, action = "manual control", fp.manual_loss_action
+        nav = self.nav
+        if not self.in_air:  # the mode cannot fly without its stream
+            nav.announce(WARNING, f"{what.capitalize()} lost")
+            self._enter(FlightMode.HOLD)
+            return
+        if action == 0:
+            if not self._stream_warned:
+                self._stream_warned = True
+                nav.announce(CRITICAL, f"Failsafe: {what} lost")
+            return
+        nav.announce(CRITICAL, f"Failsafe: {what} lost{_STREAM_LOSS_VERBS[action]}")
+        self._enter(_STREAM_LOSS_MODES[action])
 
 
 __all__ = ["Commander", "FORCE_MAGIC", "ACCEPTED", "TEMPORARILY_REJECTED", "DENIED", "UNSUPPORTED",

@@ -41,13 +41,22 @@ class Px4AutoSubMode(enum.IntEnum):
     PRECLAND = 9
 
 
+class Px4PosctlSubMode(enum.IntEnum):
+    """PX4_CUSTOM_SUB_MODE_POSCTL."""
+
+    POSCTL = 0
+    ORBIT = 1
+
+
 class FlightMode(enum.Enum):
     """The commander's modes: value = (PX4 main mode, sub mode, PX4 name, MAVSDK FlightMode name, tag).
 
     DESCEND is the open-loop descent of the sensor-loss failsafe; like PX4's Descend nav state it is reported
     as AUTO.LAND (so it cannot be requested by a code of its own). OFFBOARD flies references from a source
     outside the navigator: a scripted scenario (``autopilot --scenario paper``), as PX4 flies an offboard
-    computer's setpoints.
+    computer's setpoints, or the setpoints a ground station streams (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET).
+    POSCTL (PX4's Position mode) is flown with MANUAL_CONTROL sticks; ORBIT (PX4's POSCTL sub-mode 1, reported
+    by MAVSDK and pymavlink as Posctl/POSCTL) is entered by DO_ORBIT only.
     """
 
     HOLD = (Px4MainMode.AUTO, Px4AutoSubMode.LOITER, "AUTO.LOITER", "Hold", "hold")
@@ -57,6 +66,8 @@ class FlightMode(enum.Enum):
     LAND = (Px4MainMode.AUTO, Px4AutoSubMode.LAND, "AUTO.LAND", "Land", "land")
     DESCEND = (Px4MainMode.AUTO, Px4AutoSubMode.LAND, "AUTO.LAND", "Land", "descend")
     OFFBOARD = (Px4MainMode.OFFBOARD, 0, "OFFBOARD", "Offboard", "offboard")
+    POSCTL = (Px4MainMode.POSCTL, 0, "POSCTL", "Posctl", "position")
+    ORBIT = (Px4MainMode.POSCTL, Px4PosctlSubMode.ORBIT, "POSCTL.ORBIT", "Posctl", "orbit")
 
     @property
     def main_mode(self) -> int:
@@ -81,7 +92,8 @@ class FlightMode(enum.Enum):
 
 
 #: Modes a ground station may select (DESCEND only comes from the failsafe).
-SELECTABLE_MODES = (FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.MISSION, FlightMode.RETURN, FlightMode.LAND)
+SELECTABLE_MODES = (FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.MISSION, FlightMode.RETURN, FlightMode.LAND,
+                    FlightMode.OFFBOARD, FlightMode.POSCTL)
 
 #: Extra names accepted by :func:`mode_from_name` (pymavlink's ``px4_map`` keys), normalised.
 _ALIASES = {"loiter": FlightMode.HOLD, "rtl": FlightMode.RETURN, "return": FlightMode.RETURN}
@@ -127,5 +139,5 @@ def base_mode(armed: bool) -> int:
     return flags | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
 
 
-__all__ = ["Px4MainMode", "Px4AutoSubMode", "FlightMode", "SELECTABLE_MODES", "encode_custom_mode",
+__all__ = ["Px4MainMode", "Px4AutoSubMode", "Px4PosctlSubMode", "FlightMode", "SELECTABLE_MODES", "encode_custom_mode",
            "decode_custom_mode", "mode_from_px4", "mode_from_name", "base_mode"]

@@ -11,7 +11,7 @@ import enum
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from autopilot.control.types import Reference, Vec3
+from autopilot.control.types import AttitudeTarget, Reference, Vec3
 from autopilot.vehicle.mission import MissionState
 from autopilot.vehicle.modes import FlightMode
 
@@ -72,6 +72,8 @@ class Setpoint:
     #: the observers start from the configured initial state (the paper's) rather than from the estimate
     #: when this closed-loop stretch begins (a scripted scenario's option)
     observers_from_config: bool = False
+    #: fly this attitude setpoint instead of ``reference`` (Offboard SET_ATTITUDE_TARGET; None: the reference)
+    attitude: AttitudeTarget | None = None
 
 
 __all__ = ["Output", "VehicleEstimate", "StatusEvent", "MissionProgress", "CommanderInputs", "Setpoint"]

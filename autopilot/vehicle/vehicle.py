@@ -349,7 +349,10 @@ class Vehicle:
 
     def _step_controller(self, t: float, meas: Measurement, sp: Setpoint) -> Command | None:
         try:
-            cmd = self.controller.update(t, meas, sp.reference)
+            if sp.attitude is None:
+                cmd = self.controller.update(t, meas, sp.reference)
+            else:  # an offboard attitude setpoint: the position law is skipped
+                cmd = self.controller.update_attitude(t, meas, sp.attitude)
             if not math.isfinite(sum(cmd.motor_speeds_rad_s)):
                 raise ArithmeticError("non-finite motor speeds")
         except Exception as exc:  # any controller fault: never to the motors, counted, announced once

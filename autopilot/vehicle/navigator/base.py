@@ -124,6 +124,8 @@ class NavigatorMode:
     #: the observers start from the configured initial state when this mode's closed loop begins (Offboard
     #: flying a scripted scenario that asks for it); every other mode starts them from the estimate
     observers_from_config = False
+    #: an attitude setpoint that replaces the reference for the controller (Offboard's SET_ATTITUDE_TARGET)
+    attitude_target = None
 
     def __init__(self) -> None:
         self.output = Output.CLOSED_LOOP

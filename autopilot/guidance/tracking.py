@@ -10,10 +10,10 @@ one control period at a time, horizontally and vertically apart (as PX4's positi
                                                     the speed from which braking at a_b stops at the target
     velocity target v*:  v_d = v*
     neither:             v_d = 0                     (brake, then hold where the reference stopped)
-    v_d limited:         horizontal |v_d| ≤ v_max, climb ≤ climb speed, descent ≤ descent speed
-    a_d = a_ff + k_v (v_d − v̂),  v̂ = v + a|a|/(2 j)  the velocity once a is brought back to 0 at the jerk limit j
+    v_d + a_ff/k_v limited: horizontal |·| ≤ v_max, climb ≤ climb speed, descent ≤ descent speed
+    a_d = k_v (v_d + a_ff/k_v − v̂),  v̂ = v + a|a|/(2 j): the velocity once a is brought back to 0 at jerk j
     a_d limited:         horizontal |a_d| ≤ acc_hor, vertical ≤ acc_vert
-    a ← a + clip(a_d − a, j dt)                      the acceleration never steps: bounded jerk
+    a ← a + clip(a_d − a, j dt)                      the acceleration never steps: jerk ≤ j (each group)
     v ← v + (a_old + a)/2 dt,  p ← p + (v_old + v)/2 dt
 
 so position and velocity are integrals (never step), the acceleration is rate-limited, and speed and
@@ -112,7 +112,8 @@ class SetpointTracker:
         v_ff = tuple(velocity) if velocity is not None else (0.0, 0.0, 0.0)
         a_ff = tuple(acceleration) if acceleration is not None else (0.0, 0.0, 0.0)
         j = g.jerk_max_mps3
-        # the velocity each axis group aims at
+        # the velocity each axis group aims at; an acceleration feed-forward a_ff joins it as a_ff / k_v, so
+        # that within the limits a_d = a_ff + k_v (v_d − v̂) and no feed-forward can push past them
         if position is not None:
             ex, ey, ez = position[0] - p[0], position[1] - p[1], position[2] - p[2]
             eh = math.hypot(ex, ey)
@@ -121,30 +122,22 @@ class SetpointTracker:
             vdz = v_ff[2] + _sqrt_law(ez, K_POSITION, BRAKE_FRACTION * g.acc_vert_mps2)
         elif velocity is not None:
             vdx, vdy, vdz = v_ff
-        elif acceleration is not None:  # acceleration alone: the velocity it leads to, within the limits
-            vdx, vdy, vdz = (v[i] + a_ff[i] / K_VELOCITY for i in range(3))
-            a_ff = (0.0, 0.0, 0.0)
+        elif acceleration is not None:  # acceleration alone: from the velocity it has
+            vdx, vdy, vdz = v
         else:
             vdx = vdy = vdz = 0.0
-        vdx, vdy = _clip_norm(vdx, vdy, g.max_speed_mps)
-        vdz = _clip(vdz, -g.climb_speed_mps, g.descent_speed_mps)
+        vdx, vdy = _clip_norm(vdx + a_ff[0] / K_VELOCITY, vdy + a_ff[1] / K_VELOCITY, g.max_speed_mps)
+        vdz = _clip(vdz + a_ff[2] / K_VELOCITY, -g.climb_speed_mps, g.descent_speed_mps)
         if floor_z_m is not None:  # no faster down than stops on the floor
             vdz = min(vdz, _sqrt_law(floor_z_m - p[2], K_POSITION, BRAKE_FRACTION * g.acc_vert_mps2))
         # the acceleration that gets there, seen from where the velocity goes once a is brought back to 0
-        an = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-        lead = an / (2.0 * j)
-        adx = a_ff[0] + K_VELOCITY * (vdx - (v[0] + a[0] * lead))
-        ady = a_ff[1] + K_VELOCITY * (vdy - (v[1] + a[1] * lead))
-        adz = a_ff[2] + K_VELOCITY * (vdz - (v[2] + a[2] * lead))
-        adx, ady = _clip_norm(adx, ady, g.acc_hor_mps2)
-        adz = _clip(adz, -g.acc_vert_mps2, g.acc_vert_mps2)
-        # bounded jerk
-        step = j * dt
-        dx, dy, dz = adx - a[0], ady - a[1], adz - a[2]
-        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if dn > step:
-            s = step / dn
-            dx, dy, dz = dx * s, dy * s, dz * s
+        lead_h = math.hypot(a[0], a[1]) / (2.0 * j)
+        adx, ady = _clip_norm(K_VELOCITY * (vdx - (v[0] + a[0] * lead_h)),
+                              K_VELOCITY * (vdy - (v[1] + a[1] * lead_h)), g.acc_hor_mps2)
+        adz = _clip(K_VELOCITY * (vdz - (v[2] + a[2] * abs(a[2]) / (2.0 * j))), -g.acc_vert_mps2, g.acc_vert_mps2)
+        # bounded jerk (horizontally and vertically apart, so each group's lead above is exact)
+        dx, dy = _clip_norm(adx - a[0], ady - a[1], j * dt)
+        dz = _clip(adz - a[2], -j * dt, j * dt)
         a_new = [a[0] + dx, a[1] + dy, a[2] + dz]
         v_new = [v[i] + 0.5 * (a[i] + a_new[i]) * dt for i in range(3)]
         self.p = [p[i] + 0.5 * (v[i] + v_new[i]) * dt for i in range(3)]

@@ -257,9 +257,12 @@ class StreamedOffboardMode(TrackedMode):
         if target is None:
             self._ref = self.tracker.step(dt, floor_z_m=self.floor_z_m(nav))
         else:
-            self._ref = self.tracker.step(dt, position=target.position_ned_m, velocity=target.velocity_ned_mps,
+            floor, position = self.floor_z_m(nav), target.position_ned_m
+            if position is not None and position[2] > nav.home_z_m - nav.config.commander.takeoff_detect_alt_m:
+                position = (position[0], position[1], floor)  # on (or under) the ground: land there
+            self._ref = self.tracker.step(dt, position=position, velocity=target.velocity_ned_mps,
                                           acceleration=target.acceleration_ned_mps2, yaw=target.yaw_rad,
-                                          yaw_rate=target.yaw_rate_rad_s, floor_z_m=self.floor_z_m(nav))
+                                          yaw_rate=target.yaw_rate_rad_s, floor_z_m=floor)
         return None
 
     def _asks_up(self, nav: Navigator, target: OffboardTarget) -> bool:

@@ -3,6 +3,9 @@ PY      ?= python3
 VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
+# MAVSDK-Python's published examples need the gRPC mavsdk<4 (tests/test_mavsdk_examples.py); the other MAVSDK
+# tests use the native mavsdk 4.x of the test extras: 3.x goes beside it, on the examples' PYTHONPATH only
+MAVSDK_EXAMPLES := 3.15.3
 
 .PHONY: fly test bench clean sysdeps images
 
@@ -10,6 +13,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet --target $(VENV)/mavsdk3 'mavsdk==$(MAVSDK_EXAMPLES)'
 	touch $(STAMP)
 
 fly: $(STAMP)  ## the main job: the paper's 60 s flight, in-process, with its metrics table and plots

@@ -68,7 +68,31 @@ def bench_plant(repeat: int) -> None:
     print(f"plant control tick (measure + wind + 4 RK4 steps): {per:.1f} us")
 
 
+def bench_setpoints(repeat: int) -> None:
+    """The offboard paths: the setpoint tracker's step and the controller's attitude-setpoint step."""
+    from autopilot.control.types import AttitudeTarget
+    from autopilot.guidance.tracking import SetpointTracker
+
+    config = load_autopilot_config()
+    tracker = SetpointTracker(config.guidance)
+    n = 3000 * repeat
+    t0 = time.perf_counter()
+    for k in range(n):
+        tracker.step(0.01, position=(5.0 * (k // 500 % 2), 0.0, -5.0), yaw=1.0, floor_z_m=0.5)
+    print(f"setpoint tracker step: {(time.perf_counter() - t0) / n * 1e6:.1f} us")
+    ctrl = make_controller("fxteso-asmc", config)
+    target = AttitudeTarget(0.0, -0.05, 0.0, 0.0, 19.6)
+    samples = []
+    for k in range(n):
+        meas = Measurement(t_s=k * 0.01, position_ned_m=(0.0, 0.0, -5.0), euler_rad=(0.0, -0.05, 0.0))
+        t1 = time.perf_counter_ns()
+        ctrl.update_attitude(k * 0.01, meas, target)
+        samples.append(time.perf_counter_ns() - t1)
+    print(f"controller fxteso-asmc update_attitude: median {np.median(np.array(samples[100:]) / 1e3):6.1f} us")
+
+
 BENCHES = {"inprocess": bench_inprocess, "controller": bench_controller, "plant": bench_plant,
+           "setpoints": bench_setpoints,
            "lockstep": bench_lockstep, "realtime": bench_realtime, "mainjob": bench_mainjob}
 
 

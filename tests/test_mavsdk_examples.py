@@ -12,9 +12,10 @@ mavsdk_server (gRPC port 50051, fixed): one at a time, in the test's network nam
 process group with a timeout and is killed with it. Between examples a pymavlink listener (no HEARTBEATs of its
 own, so no ground station to lose) watches the vehicle and waits for it on the ground and disarmed.
 
-Examples that depend on work not on this branch are ``xfail(strict=True)`` with the missing piece named, so
-they flip on merge: geofence and mission_import (mission_type 1/2, the geofence/rally work), firmware_version
-(the REQUEST_MESSAGE retransmission fix), goto (DO_REPOSITION accepted while taking off).
+Examples that depend on work not on this branch are marked xfail with the missing piece named: geofence and
+mission_import strictly (mission_type 1/2, the geofence/rally work: they always fail without it, so they flip
+on merge); firmware_version (the REQUEST_MESSAGE retransmission fix) and goto (DO_REPOSITION accepted while
+taking off) not strictly, since without those fixes they fail only in a race — drop their marks with the fix.
 """
 
 from __future__ import annotations
@@ -208,8 +209,9 @@ POSCTL, ORBIT, OFFBOARD = 0x00030000, 0x01030000, 0x00060000
 
 
 # ---------------------------------------------------------------------------------------------- on the ground
-@pytest.mark.xfail(strict=True, reason="needs the REQUEST_MESSAGE retransmission fix (issue 10 §4, px4 helper): "
-                                       "MAVSDK's Info plugin asks twice and the copy gets no AUTOPILOT_VERSION")
+@pytest.mark.xfail(strict=False, reason="needs the REQUEST_MESSAGE retransmission fix (issue 10 §4, px4 helper): "
+                                        "MAVSDK's Info plugin asks twice and the copy gets no AUTOPILOT_VERSION "
+                                        "(1 run in 4 before the fix: not strict, a pass by chance is possible)")
 def test_firmware_version(vehicle):
     for _ in range(5):  # fails 1 run in 4 before the fix: 5 runs make a pass by chance unlikely (0.24)
         out = run_example(vehicle, "firmware_version", 30.0)
@@ -297,7 +299,7 @@ def test_do_orbit(vehicle):
     assert late and max(abs(r - 10.0) for r in late) < 0.6, (min(late), max(late))
     assert abs(mon.position()[2] - 10.0) < 1.0 or mon.custom_mode == 0x05040000  # returning
     on_the_ground(vehicle)
-    assert mon.distance_m(*HOME[:2]) < 2.0
+    assert mon.distance_m(*HOME[:2]) < 2.0, mon.texts[-8:]  # (a failsafe on the way shows in its messages)
 
 
 def test_manual_control(vehicle):
@@ -316,8 +318,9 @@ def test_manual_control(vehicle):
     on_the_ground(vehicle, 180.0)
 
 
-@pytest.mark.xfail(strict=True, reason="needs DO_REPOSITION accepted while taking off (issue 10 §1, px4 helper): "
-                                       "the example sends goto_location 1 s after takeoff()")
+@pytest.mark.xfail(strict=False, reason="needs DO_REPOSITION accepted while taking off (issue 10 §1, px4 helper): "
+                                        "the example sends goto_location 1 s after takeoff(), a race with the "
+                                        "landed detector here (passes when the vehicle is in the air by then)")
 def test_goto(vehicle):
     on_the_ground(vehicle)
     mon = vehicle["monitor"]

@@ -155,6 +155,10 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
     _int("NAV_YAW_TRACK", "guidance.face_along_track", 0, 1, "Face along track when an item gives no yaw (0/1)"),
     _real("NAV_YAW_MIN_DIST", "guidance.yaw_track_min_dist_m", 0.0, 100.0, "Shorter legs keep the heading [m]"),
     _real("NAV_ACC_RAD", "guidance.acceptance_radius_m", 0.05, 100.0, "Default acceptance radius [m]"),
+    _real("MPC_JERK_AUTO", "guidance.jerk_max_mps3", 0.5, 80.0, "Jerk limit of streamed setpoints [m/s^3]"),
+    _real("MPC_HOLD_DZ", "guidance.stick_deadzone", 0.0, 0.49, "Stick dead zone (fraction of full)"),
+    _real("MC_ORBIT_RAD_MAX", "guidance.orbit_radius_max_m", 1.0, 10000.0, "Largest orbit radius [m]"),
+    _real("ORBIT_DEF_VEL", "guidance.orbit_speed_mps", 0.1, 20.0, "Orbit speed when DO_ORBIT gives none [m/s]"),
     # commander: modes, arming, landing
     _real("MIS_TAKEOFF_ALT", "commander.takeoff_alt_m", 0.5, 100.0, "Takeoff altitude above home [m]"),
     _real("MPC_TKO_SPEED", "commander.takeoff_speed_mps", 0.1, 10.0, "Takeoff climb speed [m/s]"),
@@ -182,6 +186,10 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
     _real("BAT_LOW_THR", "failsafe.battery_low", 0.0, 0.99, "Battery low: remaining fraction"),
     _real("BAT_CRIT_THR", "failsafe.battery_critical", 0.0, 0.98, "Battery critical: remaining fraction"),
     _int("COM_LOW_BAT_ACT", "failsafe.battery_action", 0, 3, "Battery critical action: 0 warn, 1 hold, 2 return, 3 land"),
+    _real("COM_OF_LOSS_T", "failsafe.offboard_loss_timeout_s", 0.1, 60.0, "Offboard setpoint loss timeout [s]"),
+    _int("OFB_LOSS_ACT", "failsafe.offboard_loss_action", 0, 3, "Offboard loss action: 0 none, 1 hold, 2 return, 3 land"),
+    _real("COM_RC_LOSS_T", "failsafe.manual_loss_timeout_s", 0.1, 35.0, "Manual control loss timeout [s]"),
+    _int("NAV_RCL_ACT", "failsafe.manual_loss_action", 0, 3, "Manual control loss action: 0 none, 1 hold, 2 return, 3 land"),
     # simulated battery
     _int("BAT1_N_CELLS", "battery.cells", 1, 14, "Series LiPo cells"),
     _real("BAT1_CAPACITY", "battery.capacity_mah", 10.0, 1e6, "Capacity [mAh]"),

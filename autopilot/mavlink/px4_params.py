@@ -119,14 +119,16 @@ PX4_PARAMS: tuple[Px4Param, ...] = (
        config_path="failsafe.gcs_loss_action", px4_default=0,
        note="PX4 enum 0 Disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm: 0..3 equal ours"),
     _p("COM_OF_LOSS_T", REAL32, 1.0, "MAVSDK QGC", "settable: offboard setpoint-loss timeout [s] (0..60)",
-       note="no config field yet: issue 10 §2 (e.g. failsafe.offboard_loss_timeout_s)"),
+       config_path="failsafe.offboard_loss_timeout_s"),
     _p("COM_OBL_RC_ACT", INT32, 0, "QGC", "settable: offboard-loss action (enum)",
        note="PX4 enum 0 Position, 1 Altitude, 2 Stabilized/Manual, 3 Return, 4 Land, 5 Hold, 6 Terminate, "
-            "7 Disarm; Position without live manual control falls back to Hold"),
+            "7 Disarm; Position without live manual control falls back to Hold; the config field "
+            "failsafe.offboard_loss_action (0 none, 1 hold, 2 return, 3 land: OFB_LOSS_ACT) needs a value map"),
     _p("COM_RC_LOSS_T", REAL32, 0.5, "QGC", "settable: manual-control (MANUAL_CONTROL) loss timeout [s]",
-       note="no config field yet: MANUAL_CONTROL stream loss in Position mode"),
+       config_path="failsafe.manual_loss_timeout_s", note="MANUAL_CONTROL stream loss in Position mode"),
     _p("NAV_RCL_ACT", INT32, 2, "QGC", "settable: manual-control loss action (enum 1 Hold, 2 Return, 3 Land, "
-       "5 Terminate, 6 Disarm)", note="no config field yet"),
+       "5 Terminate, 6 Disarm)", config_path="failsafe.manual_loss_action", px4_default=2,
+       note="0..3 equal ours (failsafe.manual_loss_action)"),
     # -- return mode and geofence (issue 10 §3) ---------------------------------------------------------------------
     _p("RTL_DESCEND_ALT", REAL32, 30.0, "QGC", "settable: RTL loiter/descend altitude above destination [m]",
        note="no config field yet"),

@@ -13,8 +13,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'
-	$(BIN)/pip install --quiet --target $(VENV)/mavsdk3 'mavsdk==$(MAVSDK_EXAMPLES)'
 	touch $(STAMP)
+
+MAVSDK3 := $(VENV)/mavsdk3/.installed-$(MAVSDK_EXAMPLES)
+$(MAVSDK3): $(STAMP)
+	rm -rf $(VENV)/mavsdk3
+	$(BIN)/pip install --quiet --target $(VENV)/mavsdk3 'mavsdk==$(MAVSDK_EXAMPLES)'
+	touch $(MAVSDK3)
 
 fly: $(STAMP)  ## the main job: the paper's 60 s flight, in-process, with its metrics table and plots
 	$(BIN)/sitl fly paper --inprocess --out runs/paper
@@ -33,7 +38,7 @@ sysdeps:
 images: $(STAMP) sysdeps  ## the Docker images without a registry: Debian base + wheels from the host (docs/docker.md)
 	PIP="$(BIN)/python -m pip" sh docker/build-images.sh
 
-test: $(STAMP) sysdeps  ## the test suite
+test: $(STAMP) $(MAVSDK3) sysdeps  ## the test suite
 	$(BIN)/python -m pytest -q
 
 AGAINST ?= HEAD~1

@@ -101,13 +101,21 @@ class Flight:
         return out
 
     def max_closed_loop_steps(self) -> tuple[float, float]:
-        """Largest per-tick change of the position and velocity references while flying closed loop."""
+        """Largest per-tick change of the position and velocity references while flying closed loop (but into
+        a Hold: it takes over from the vehicle's estimate, a step of the tracking error, see hold_entries)."""
         dp = dv = 0.0
         for (_, a, _), (_, b, _) in zip(self.log, self.log[1:]):
-            if a.output is Output.CLOSED_LOOP and b.output is Output.CLOSED_LOOP:
+            if a.output is Output.CLOSED_LOOP and b.output is Output.CLOSED_LOOP and not (
+                    b.mode is FlightMode.HOLD and a.mode is not FlightMode.HOLD):
                 dp = max(dp, float(np.abs(b.reference.position_ned_m - a.reference.position_ned_m).max()))
                 dv = max(dv, float(np.abs(b.reference.velocity_ned_mps - a.reference.velocity_ned_mps).max()))
         return dp, dv
+
+
+def hold_entries(flight: Flight) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(reference position, vehicle position) at each tick that entered Hold in the air."""
+    return [(b.reference.position_ned_m, p) for (_, a, _), (_, b, p) in zip(flight.log, flight.log[1:])
+            if b.mode is FlightMode.HOLD and a.mode is not FlightMode.HOLD and b.output is Output.CLOSED_LOOP]
 
 
 def waypoint(n_m: float, e_m: float, alt_m: float, hold_s: float = 0.0, radius_m: float = 1.0,
@@ -150,10 +158,16 @@ def test_arming_checks_and_force():
     assert cmd.prearm_failure() == "battery low" and cmd.arm() == DENIED and cmd.arm(force=True) == ACCEPTED
 
 
-def test_takeoff_needs_arming_and_disarm_needs_ground():
+def test_takeoff_disarmed_waits_for_arming_then_climbs_and_disarm_needs_ground():
     f = Flight()
-    assert f.cmd.takeoff(5.0) == TEMPORARILY_REJECTED and not f.cmd.armed
-    f.takeoff(5.0)
+    # QGroundControl's takeoff: NAV_TAKEOFF while disarmed selects Takeoff, nothing moves until the arm
+    assert f.cmd.takeoff(5.0) == ACCEPTED and not f.cmd.armed and f.cmd.mode is FlightMode.TAKEOFF
+    f.run(1.0)
+    assert f.vehicle.p[2] == 0.0 and not f.cmd.armed
+    assert f.cmd.arm() == ACCEPTED
+    f.run(15.0, until=lambda sp: sp.mode is FlightMode.HOLD)
+    assert f.cmd.mode is FlightMode.HOLD and f.vehicle.p[2] == pytest.approx(-5.0, abs=0.3)
+    assert f.cmd.takeoff(0.0) == DENIED and f.cmd.takeoff(1e6) == DENIED and f.cmd.takeoff(math.inf) == DENIED
     assert f.cmd.disarm() == DENIED and f.cmd.armed
     f.run(DT)  # command events go out with the next tick's Setpoint
     assert "Disarming denied: not landed" in f.texts
@@ -266,9 +280,11 @@ def test_mission_control_pause_resume_set_current_and_errors():
     f.cmd.arm()
     f.cmd.mission_start(0)
     f.run(8.0)
-    assert f.cmd.set_mode(1, 4, 3) == ACCEPTED  # Hold: pauses, brakes
+    assert f.cmd.set_mode(1, 4, 3) == ACCEPTED  # Hold: pauses, brakes from where the vehicle is
     assert f.cmd.mission.state is MissionState.PAUSED
     f.run(5.0)
+    (ref, vehicle), = hold_entries(f)
+    assert ref == pytest.approx(vehicle, abs=1e-3)  # the estimate (one tick of braking on), not the reference
     held = f.vehicle.p.copy()
     f.run(3.0)
     assert f.vehicle.p == pytest.approx(held, abs=0.05)
@@ -452,7 +468,11 @@ def test_battery_warnings_and_critical_return():
 # ---------------------------------------------------------------------------------------- other commands
 def test_reposition_and_change_speed():
     f = Flight()
-    assert f.cmd.reposition(ORIGIN.lat_deg, ORIGIN.lon_deg, 500.0) == TEMPORARILY_REJECTED  # on the ground
+    # disarmed: only the mode changes (PX4), the target is ignored
+    assert f.cmd.request_mode(FlightMode.TAKEOFF) == ACCEPTED
+    assert f.cmd.reposition(ORIGIN.lat_deg, ORIGIN.lon_deg, 500.0) == ACCEPTED and f.cmd.mode is FlightMode.HOLD
+    f.run(1.0)
+    assert f.vehicle.p[2] == 0.0
     f.takeoff(5.0)
     assert f.cmd.change_speed(3.0, 1) == ACCEPTED
     lat, lon, _ = ned_to_geodetic(ORIGIN, [0.0, 50.0, 0.0])
@@ -484,3 +504,86 @@ def test_parameters_apply_live():
     f.inputs.gcs_link_alive = False
     f.run(0.1)
     assert f.cmd.mode is FlightMode.LAND
+
+
+# ---------------------------------------------------------------------------------------- PX4 commands
+def _yaw_error_to(f: Flight, point_ned) -> float:
+    p = f.vehicle.p
+    bearing = math.atan2(point_ned[1] - p[1], point_ned[0] - p[0])
+    return abs(math.remainder(f.log[-1][1].reference.yaw_rad - bearing, 2 * math.pi))
+
+
+def test_takeoff_amsl_never_descends_in_the_air():
+    f = Flight()
+    assert f.cmd.takeoff(ORIGIN.alt_amsl_m + 4.0, amsl=True) == ACCEPTED  # QGC: p7 AMSL, disarmed
+    assert f.cmd.arm() == ACCEPTED
+    f.run(20.0, until=lambda sp: sp.mode is FlightMode.HOLD)
+    assert f.vehicle.p[2] == pytest.approx(-4.0, abs=0.3)
+    assert f.cmd.takeoff(ORIGIN.alt_amsl_m + 2.0, amsl=True) == ACCEPTED  # lower than here: stays up
+    f.run(5.0)
+    assert f.vehicle.p[2] == pytest.approx(-4.0, abs=0.3)
+    assert f.cmd.takeoff(ORIGIN.alt_amsl_m - 1.0, amsl=True) == DENIED  # below home (a relative p7 misread)
+    assert f.cmd.takeoff(1e38, amsl=True) == DENIED
+
+
+def test_reposition_bounds_pause_and_a_goto_right_after_takeoff():
+    f = Flight()
+    assert f.cmd.arm() == ACCEPTED and f.cmd.takeoff(10.0) == ACCEPTED
+    f.run(0.3)  # still climbing off the ground (MAVSDK's goto comes 1 s after takeoff())
+    lat, lon, _ = ned_to_geodetic(ORIGIN, [20.0, 0.0, 0.0])
+    assert f.cmd.reposition(lat, lon, 1e38) == DENIED and f.cmd.reposition(lat, lon, 1e6, relative_alt=True) == DENIED
+    far = ned_to_geodetic(ORIGIN, [30_000.0, 0.0, 0.0])
+    assert f.cmd.reposition(far[0], far[1], math.nan) == DENIED and f.cmd.mode is FlightMode.TAKEOFF
+    assert f.cmd.reposition(lat, lon, ORIGIN.alt_amsl_m + 8.0, math.radians(90.0)) == ACCEPTED
+    f.run(30.0)
+    assert f.cmd.mode is FlightMode.HOLD and f.vehicle.p == pytest.approx([20.0, 0.0, -8.0], abs=0.1)
+    assert math.remainder(f.log[-1][1].reference.yaw_rad - math.pi / 2, 2 * math.pi) == pytest.approx(0.0, abs=1e-6)
+    # Pause (all NaN) while flying back: brakes from where the vehicle is and holds near there
+    home = ned_to_geodetic(ORIGIN, [0.0, 0.0, 0.0])
+    assert f.cmd.reposition(home[0], home[1], math.nan, speed_mps=2.0) == ACCEPTED
+    f.run(4.0)
+    n0 = float(f.vehicle.p[0])
+    assert f.cmd.reposition(math.nan, math.nan, math.nan) == ACCEPTED
+    f.run(8.0)
+    # braking from 2 m/s at 2 m/s² takes π v² / (4 a) = 1.6 m
+    assert float(f.vehicle.p[0]) == pytest.approx(n0 - math.pi * 4.0 / 8.0, abs=0.3)
+    assert_smooth(f)
+
+
+def test_loiter_unlimited_pause_continue_roi_and_set_home():
+    mission = numbered(waypoint(40.0, 0.0, 8.0), waypoint(40.0, 40.0, 8.0))
+    f = Flight(mission=mission)
+    assert f.cmd.pause_continue(1) == DENIED  # nothing paused
+    f.cmd.arm()
+    f.cmd.mission_start(0)
+    f.run(10.0)
+    assert f.cmd.pause_continue(0) == ACCEPTED and f.cmd.mode is FlightMode.HOLD
+    f.run(6.0)
+    held = f.vehicle.p.copy()
+    f.run(2.0)
+    assert f.vehicle.p == pytest.approx(held, abs=0.05)
+    assert f.cmd.pause_continue(1) == ACCEPTED and f.cmd.mode is FlightMode.MISSION
+    f.run(60.0, until=lambda sp: f.cmd.mission.state is MissionState.COMPLETE)
+    assert [s for _, s in f.reached] == [0, 1]
+    # ROI: faced in Hold, cleared by ROI_NONE
+    roi = ned_to_geodetic(ORIGIN, [0.0, 80.0, 0.0])
+    assert f.cmd.set_roi(roi[0], roi[1], ORIGIN.alt_amsl_m) == ACCEPTED
+    f.run(6.0)
+    assert _yaw_error_to(f, (0.0, 80.0)) < math.radians(1.5)
+    assert f.cmd.set_roi() == ACCEPTED and f.cmd.nav.roi_ned_m is None
+    # NAV_LOITER_UNLIM all zeros (pymavlink's set_mode_loiter): Hold here; with a position: there
+    assert f.cmd.loiter_unlimited(0.0, 0.0, 0.0) == ACCEPTED and f.cmd.mode is FlightMode.HOLD
+    spot = ned_to_geodetic(ORIGIN, [40.0, 30.0, 0.0])
+    assert f.cmd.loiter_unlimited(spot[0], spot[1], math.nan) == ACCEPTED
+    f.run(15.0)
+    assert f.vehicle.p == pytest.approx([40.0, 30.0, -8.0], abs=0.1)
+    # DO_SET_HOME: here (p1 1) or a point; NaN → DENIED; RTL goes to the new home
+    assert f.cmd.set_home(0, math.nan, 8.5, 488.0) == DENIED
+    assert f.cmd.set_home(1, math.nan, math.nan, math.nan) == ACCEPTED
+    assert f.cmd.home_ned_m == pytest.approx(f.vehicle.p, abs=1e-6)
+    new_home = ned_to_geodetic(ORIGIN, [10.0, 10.0, 0.0])
+    assert f.cmd.set_home(0, *new_home) == ACCEPTED
+    assert f.cmd.return_to_launch() == ACCEPTED
+    f.run(90.0, until=lambda sp: not sp.armed)
+    assert f.vehicle.p == pytest.approx([10.0, 10.0, 0.0], abs=0.2)
+    assert_smooth(f)

@@ -203,6 +203,16 @@ class Guidance:
     def yaw_state(self, t_s: float) -> tuple[float, float, float]:
         return self._yaw.sample(t_s - self._yaw_t0)
 
+    @property
+    def yaw_goal_rad(self) -> float:
+        """The heading the yaw reference is turning to (or holds)."""
+        return self._yaw.x_end
+
+    def turn_to(self, t_s: float, yaw_rad: float) -> None:
+        """Turn the heading to ``yaw_rad`` from the current yaw state (rate and acceleration limited); the
+        position reference is untouched (a region of interest to face)."""
+        self._turn_to(t_s, yaw_rad)
+
     def sample(self, t_s: float) -> Reference:
         p, v, a = self.state(t_s)
         yaw, yaw_rate, yaw_acc = self.yaw_state(t_s)

@@ -35,7 +35,7 @@ from autopilot.mavlink.telemetry import TelemetryService
 from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, parse_host_port,
                                       resolve_ipv4)
 from autopilot.vehicle.commander import FORCE_MAGIC
-from autopilot.vehicle.mission import GLOBAL_FRAMES, RELATIVE_FRAMES, MissionExecutor
+from autopilot.vehicle.mission import GLOBAL_FRAMES, RELATIVE_FRAMES, MissionExecutor, whole_number
 from autopilot.vehicle.modes import FlightMode
 from autopilot.vehicle.vehicle import Vehicle, VehicleSnapshot
 
@@ -191,12 +191,16 @@ M = mavlink2
 VehicleFn = Callable[[], "Vehicle | None"]
 
 
-def register_vehicle_commands(commands: CommandService, vehicle: VehicleFn, missions: MissionService) -> None:
-    """The vehicle's COMMAND_LONG / COMMAND_INT handlers (docs/gcs-telemetry.md has the table).
+def register_vehicle_commands(commands: CommandService, vehicle: VehicleFn, missions: MissionService, *,
+                              px4: bool = True) -> None:
+    """The vehicle's COMMAND_LONG / COMMAND_INT handlers (docs/px4-interface.md §5 has the table).
 
-    NAV_TAKEOFF param7 is the altitude above home: MAVSDK sends it so to a MAV_AUTOPILOT_GENERIC vehicle (as to
-    ArduPilot), ``sitl takeoff`` too; COMMAND_INT in a GLOBAL (AMSL) frame gives it above sea level. NaN: the
-    MIS_TAKEOFF_ALT parameter. No vehicle yet (no sensor data) → TEMPORARILY_REJECTED.
+    ``px4`` (the PX4 interface, docs/px4-interface.md §5): NAV_TAKEOFF param7 and DO_REPOSITION's altitude are
+    metres AMSL in COMMAND_LONG and in a GLOBAL frame, as PX4 reads them (QGroundControl sends the takeoff so,
+    MAVSDK all NaN: MIS_TAKEOFF_ALT); DO_REPOSITION param4 is the yaw in radians. Otherwise (the generic
+    interface) a COMMAND_LONG's param7 is above home, as MAVSDK sends it to a MAV_AUTOPILOT_GENERIC vehicle, and
+    the reposition yaw is in degrees. A COMMAND_INT in a GLOBAL_RELATIVE_ALT frame is above home in both. No
+    vehicle yet (no sensor data) → TEMPORARILY_REJECTED.
     """
     def on_commander(fn: Callable) -> Callable[[CommandRequest], int]:
         def handler(req: CommandRequest) -> int:
@@ -205,6 +209,12 @@ def register_vehicle_commands(commands: CommandService, vehicle: VehicleFn, miss
                 return M.MAV_RESULT_TEMPORARILY_REJECTED
             return fn(v.commander, req)
         return handler
+
+    def amsl(req: CommandRequest) -> bool:
+        """Is param7 (z) above sea level? (else above home)"""
+        if req.frame is None:
+            return px4
+        return req.frame not in RELATIVE_FRAMES
 
     def arm(c, req):
         force = req.param(2) == FORCE_MAGIC
@@ -217,16 +227,30 @@ def register_vehicle_commands(commands: CommandService, vehicle: VehicleFn, miss
     def takeoff(c, req):
         if req.frame is not None and req.frame not in GLOBAL_FRAMES:
             return M.MAV_RESULT_DENIED
-        amsl = req.frame is not None and req.frame not in RELATIVE_FRAMES
-        return c.takeoff(req.param(7), amsl=amsl)
+        return c.takeoff(req.param(7), amsl=amsl(req))
 
     def reposition(c, req):
-        yaw_deg = req.param(4)
-        relative = req.frame is not None and req.frame in RELATIVE_FRAMES
         if req.frame is not None and req.frame not in GLOBAL_FRAMES:
             return M.MAV_RESULT_DENIED
-        return c.reposition(req.param(5), req.param(6), req.param(7),
-                            math.radians(yaw_deg) if math.isfinite(yaw_deg) else math.nan, req.param(1), relative)
+        flags = whole_number(req.param(2))
+        if px4 and (flags is None or not flags & 1 or flags & ~1):  # PX4: bit 0 (CHANGE_MODE) set, no other
+            return M.MAV_RESULT_UNSUPPORTED
+        yaw = req.param(4)
+        if not px4 and math.isfinite(yaw):
+            yaw = math.radians(yaw)
+        return c.reposition(req.param(5), req.param(6), req.param(7), yaw, req.param(1), not amsl(req))
+
+    def loiter_unlimited(c, req):
+        if req.frame is not None and req.frame not in GLOBAL_FRAMES:
+            return M.MAV_RESULT_DENIED
+        if not amsl(req):
+            return M.MAV_RESULT_DENIED  # (p7 is read AMSL)
+        return c.loiter_unlimited(req.param(5), req.param(6), req.param(7))
+
+    def set_roi(c, req):
+        if req.frame is not None and req.frame not in GLOBAL_FRAMES:
+            return M.MAV_RESULT_DENIED
+        return c.set_roi(req.param(5), req.param(6), req.param(7))
 
     def mission_start(c, req):
         # last_item 0 is what QGroundControl and most tools send for "the whole mission" (PX4 ignores both
@@ -243,6 +267,11 @@ def register_vehicle_commands(commands: CommandService, vehicle: VehicleFn, miss
         M.MAV_CMD_MISSION_START: mission_start,
         M.MAV_CMD_DO_REPOSITION: reposition,
         M.MAV_CMD_DO_CHANGE_SPEED: lambda c, req: c.change_speed(req.param(2), req.param(1)),
+        M.MAV_CMD_NAV_LOITER_UNLIM: loiter_unlimited,
+        M.MAV_CMD_DO_PAUSE_CONTINUE: lambda c, req: c.pause_continue(req.param(1)),
+        M.MAV_CMD_DO_SET_HOME: lambda c, req: c.set_home(req.param(1), req.param(5), req.param(6), req.param(7)),
+        M.MAV_CMD_DO_SET_ROI_LOCATION: set_roi,
+        M.MAV_CMD_DO_SET_ROI_NONE: lambda c, req: c.set_roi(),
     }
     for command, fn in handlers.items():
         commands.register(command, on_commander(fn))

@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.config import AutopilotConfig
 from autopilot.guidance.geo import GeoOrigin, geodetic_to_ned, ned_to_geodetic
+from autopilot.mathutil import wrap_pi
 from autopilot.vehicle.failsafe import FailsafeAction, FailsafeMonitor
 from autopilot.vehicle.hover_thrust import MAX_SPEED_MPS, HoverThrustEstimator
 from autopilot.vehicle.landed import LandedDetector
@@ -48,8 +49,12 @@ _DESCEND, _OFFBOARD, _POSCTL = FlightMode.DESCEND, FlightMode.OFFBOARD, FlightMo
 #: Stream-loss failsafe actions (FailsafeParams numbering, as NAV_DLL_ACT): the mode each leads to.
 _STREAM_LOSS_MODES = {1: FlightMode.HOLD, 2: FlightMode.RETURN, 3: FlightMode.LAND}
 _STREAM_LOSS_VERBS = {0: "", 1: ", holding", 2: ", returning", 3: ", landing"}
-#: Highest takeoff altitude accepted (m above home).
+#: Highest takeoff / reposition / ROI altitude accepted (m above home).
 MAX_TAKEOFF_ALT_M = 10_000.0
+#: The ROI is faced in these modes (PX4: the auto modes), while flying closed loop.
+_ROI_MODES = (FlightMode.HOLD, FlightMode.MISSION)
+#: The heading re-plans towards the ROI when its bearing moved by more than this (rad).
+_ROI_REPLAN_RAD = math.radians(1.0)
 
 
 class Commander:
@@ -69,6 +74,8 @@ class Commander:
         self.offboard_stream = SetpointStream()  # a ground station's offboard setpoints (OffboardTarget)
         self.sticks = SetpointStream()  # MANUAL_CONTROL (Sticks)
         self._orbit: OrbitRequest | None = None
+        self._mission_paused = False  # DO_PAUSE_CONTINUE(0) left the mission for Hold: (1) resumes it
+        self._home_commanded = False  # DO_SET_HOME: arming keeps that home (PX4's manual_home)
         self._stream_warned = False  # a stream loss with action "none" was announced
         self._scenario_pending = False
         self._scenario_waiting: str | None = None  # the pre-arm failure last announced while it waits
@@ -191,6 +198,8 @@ class Commander:
             transition = self.task.on_active(nav)
             if transition is not None:
                 self._follow(transition)
+            if nav.roi_ned_m is not None and self.mode in _ROI_MODES and self.task.output is _CLOSED_LOOP:
+                self._face_roi()
         if self.armed and self.task.output is _IDLE:
             self._auto_disarm()
         else:
@@ -226,7 +235,7 @@ class Commander:
             return
         if isinstance(self.task, OffboardMode) and self.task.finished:
             self.scenario_finished = True
-        self._enter(transition)
+        self._enter(transition, at_estimate=False)  # the mode's own end: its reference is where it is meant to be
 
     def _apply_failsafes(self, events) -> None:
         """Announce the failsafe events of this tick and carry out the strongest action asked for."""
@@ -268,7 +277,9 @@ class Commander:
             self._disarm("Landed, disarmed")
 
     # ====================================================================================== modes
-    def _make(self, mode: FlightMode) -> NavigatorMode:
+    def _make(self, mode: FlightMode, at_estimate: bool = True) -> NavigatorMode:
+        if mode is FlightMode.HOLD:
+            return HoldMode(at_estimate)
         if mode is FlightMode.TAKEOFF:
             return TakeoffMode(self._takeoff_alt_m)
         if mode is FlightMode.OFFBOARD:
@@ -279,14 +290,16 @@ class Commander:
             return PositionMode(self.sticks)
         if mode is FlightMode.ORBIT:
             return OrbitMode(self._orbit)
-        return {FlightMode.HOLD: HoldMode, FlightMode.MISSION: MissionMode, FlightMode.RETURN: ReturnMode,
+        return {FlightMode.MISSION: MissionMode, FlightMode.RETURN: ReturnMode,
                 FlightMode.LAND: LandMode, FlightMode.DESCEND: DescendMode}[mode]()
 
-    def _enter(self, mode: FlightMode) -> None:
-        """Leave the current mode and (armed) activate ``mode``; disarmed, it is only selected."""
+    def _enter(self, mode: FlightMode, at_estimate: bool = True) -> None:
+        """Leave the current mode and (armed) activate ``mode``; disarmed, it is only selected. Hold holds where
+        the vehicle is (its estimate, braking), unless ``at_estimate`` is False (a mode's own hand-over)."""
         self.task.on_inactive(self.nav)
+        self._mission_paused = False
         self.mode = mode
-        self.task = self._make(mode)
+        self.task = self._make(mode, at_estimate)
         if self.armed:
             self.task.on_activation(self.nav)
 
@@ -332,7 +345,8 @@ class Commander:
         self.armed = True
         self._flown = False
         self._ground_since_s = None
-        nav.home_ned_m = np.array(est.position_ned_m, dtype=float)
+        if not self._home_commanded:
+            nav.home_ned_m = np.array(est.position_ned_m, dtype=float)
         self.landed.reset(float(est.position_ned_m[2]))
         nav.in_air = False
         nav.rest_at_estimate()
@@ -441,21 +455,25 @@ class Commander:
         return self.request_mode(mode)
 
     def takeoff(self, alt_m: float | None = None, amsl: bool = False) -> int:
-        """NAV_TAKEOFF: climb to ``alt_m`` above home (``amsl``: metres above sea level, as PX4 reads param7 of a
-        COMMAND_LONG; None/NaN: takeoff_alt_m), then HOLD. Needs arming first."""
+        """NAV_TAKEOFF: climb to ``alt_m`` above home (``amsl``: metres above sea level, as PX4 reads param7;
+        None/NaN: takeoff_alt_m), then Hold. Disarmed on the ground it only selects Takeoff (QGroundControl sends
+        the takeoff, then arms): the climb starts on arming. In the air it never descends (the target is at
+        least the current height)."""
+        nav = self.nav
         alt = self.config.commander.takeoff_alt_m if alt_m is None or math.isnan(alt_m) else float(alt_m)
         if amsl and not (alt_m is None or math.isnan(alt_m)):
             home = self.home_geodetic()
             if home is None:
-                return DENIED
+                return TEMPORARILY_REJECTED
             alt -= home[2]
         if not (math.isfinite(alt) and 0.0 < alt <= MAX_TAKEOFF_ALT_M):
+            nav.announce(WARNING, "Takeoff denied: altitude not in (0, 10 km] above home" if math.isfinite(alt)
+                         else "Takeoff denied: altitude not finite")
             return DENIED
-        if not self.armed:
-            self.nav.announce(WARNING, "Takeoff denied: disarmed")
-            return TEMPORARILY_REJECTED
         if self._busy_failsafe():
             return TEMPORARILY_REJECTED
+        if self.in_air:
+            alt = max(alt, nav.home_z_m - float(nav.estimate.position_ned_m[2]))
         self._takeoff_alt_m = alt
         if self.mode is FlightMode.TAKEOFF and self.in_air:
             self.task.climb(self.nav, alt)
@@ -496,32 +514,150 @@ class Commander:
             self.task.jump_to(self.nav, self.nav.mission.current)
         return ACCEPTED
 
+    def _point(self, what: str, lat_deg: float, lon_deg: float, alt_amsl_m: float, relative_alt: bool = False,
+               base=None) -> np.ndarray | None:
+        """(lat, lon, alt AMSL — or above home if ``relative_alt``) in the local frame; NaN parts from ``base``
+        (the estimate by default). None (announced: "<what> denied: …") when it cannot be flown: a position
+        without an origin or out of range, farther than 20 km from home, an altitude not finite, below home or
+        more than 10 km above it."""
+        nav = self.nav
+        target = np.array(nav.estimate.position_ned_m if base is None else base, dtype=float)
+        home = nav.home_ned_m
+        why = None
+        if not (math.isnan(lat_deg) and math.isnan(lon_deg)):
+            if nav.origin is None:
+                why = "no position yet"
+            elif not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0):
+                why = "bad latitude/longitude"
+            else:
+                target[:2] = geodetic_to_ned(nav.origin, lat_deg, lon_deg, nav.origin.alt_amsl_m)[:2]
+                if math.hypot(*(target[:2] - home[:2])) > MAX_ITEM_DISTANCE_M:
+                    why = "more than 20 km from home"
+        if why is None and not math.isnan(alt_amsl_m):
+            if not relative_alt and nav.origin is None:
+                why = "no position yet"
+            elif not math.isfinite(alt_amsl_m):
+                why = "altitude not finite"
+            else:
+                target[2] = float(home[2]) - alt_amsl_m if relative_alt else nav.origin.alt_amsl_m - alt_amsl_m
+                if not 0.0 <= float(home[2]) - target[2] <= MAX_TAKEOFF_ALT_M:
+                    why = "altitude below home or over 10 km above"
+        if why is not None:
+            nav.announce(WARNING, f"{what} denied: {why}")
+            return None
+        return target
+
     def reposition(self, lat_deg: float, lon_deg: float, alt_m: float, yaw_rad: float = math.nan,
                    speed_mps: float = -1.0, relative_alt: bool = False) -> int:
-        """DO_REPOSITION: go to (lat, lon, alt AMSL or above home) and hold there (HOLD). NaN: keep that part."""
+        """DO_REPOSITION (PX4): Hold, and armed fly to (lat, lon, alt AMSL — above home if ``relative_alt``) and
+        hold there; NaN keeps that part of where the vehicle is; all NaN is QGroundControl's Pause (hold where
+        the vehicle is, braking). ``yaw_rad`` finite: the heading there. Accepted in any armed state (also right
+        after a takeoff began); disarmed only the mode changes (the target is ignored, as PX4)."""
         nav = self.nav
-        if not self.in_air or self._busy_failsafe():
+        if self._busy_failsafe() or nav.estimate is None:
             return TEMPORARILY_REJECTED
-        target = nav.reference_point().copy()
-        home = nav.home_ned_m
-        if not (math.isnan(lat_deg) or math.isnan(lon_deg)):
-            if nav.origin is None or not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0):
-                return DENIED
-            target[:2] = geodetic_to_ned(nav.origin, lat_deg, lon_deg, nav.origin.alt_amsl_m)[:2]
-            if math.hypot(*(target[:2] - home[:2])) > MAX_ITEM_DISTANCE_M:
-                return DENIED
-        if not math.isnan(alt_m):
-            if not math.isfinite(alt_m) or (not relative_alt and nav.origin is None):
-                return DENIED
-            target[2] = float(home[2]) - alt_m if relative_alt else nav.origin.alt_amsl_m - alt_m
-            if target[2] > float(home[2]):
-                return DENIED  # below home: that is a landing, not a reposition
+        given = not (math.isnan(lat_deg) and math.isnan(lon_deg) and math.isnan(alt_m))
+        target = self._point("Reposition", lat_deg, lon_deg, alt_m, relative_alt) if given else None
+        if given and target is None:
+            return DENIED
+        self._enter(FlightMode.HOLD)
+        if not self.armed:
+            return ACCEPTED
         speed = None
         if math.isfinite(speed_mps) and speed_mps > 0.0:
             speed = min(speed_mps, self.config.guidance.max_speed_mps)
-        self._enter(FlightMode.HOLD)
-        self.task.go_to(nav, target, speed, yaw_rad if math.isfinite(yaw_rad) else None)
+        yaw = yaw_rad if math.isfinite(yaw_rad) else None
+        if target is not None:
+            stop = nav.guidance.target  # the braking point: what a NaN part keeps
+            if math.isnan(lat_deg) and math.isnan(lon_deg):
+                target[:2] = stop[:2]
+            if math.isnan(alt_m):
+                target[2] = stop[2]
+            self.task.go_to(nav, target, speed, yaw)
+        elif yaw is not None and self.in_air:  # QGroundControl's Change heading
+            self.task.go_to(nav, nav.guidance.target, speed, yaw)
         return ACCEPTED
+
+    def loiter_unlimited(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> int:
+        """NAV_LOITER_UNLIM as a command (pymavlink's ``set_mode_loiter()`` sends it with all zeros): Hold here
+        when lat/lon are 0 or NaN (an altitude of 0 then means "here" too), else at lat/lon (p7 AMSL if
+        finite)."""
+        here = lambda x: math.isnan(x) or x == 0.0  # noqa: E731
+        if here(lat_deg) and here(lon_deg):
+            lat_deg = lon_deg = math.nan
+            if alt_amsl_m == 0.0:
+                alt_amsl_m = math.nan
+        return self.reposition(lat_deg, lon_deg, alt_amsl_m)
+
+    def pause_continue(self, resume: float) -> int:
+        """DO_PAUSE_CONTINUE: 0 pauses (Hold where the vehicle is; a mission is remembered at its item), 1
+        continues the paused mission from that item (DENIED if nothing is paused)."""
+        if resume == 0.0:
+            was_mission = self.mode is FlightMode.MISSION
+            result = self.request_mode(FlightMode.HOLD) if self.mode is not FlightMode.HOLD else ACCEPTED
+            if result == ACCEPTED and was_mission:
+                self._mission_paused = True
+                self.nav.announce(INFO, "Mission paused")
+            return result
+        if resume == 1.0:
+            if not (self._mission_paused and self.mode is FlightMode.HOLD):
+                self.nav.announce(WARNING, "Continue denied: no mission paused")
+                return DENIED
+            return self.request_mode(FlightMode.MISSION)
+        return DENIED
+
+    def set_home(self, use_current: float, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> int:
+        """DO_SET_HOME: param1 1 → where the vehicle is; else (lat, lon, alt AMSL), all finite, or DENIED. A home
+        so set is kept when arming (PX4's manual home)."""
+        nav = self.nav
+        if nav.estimate is None or not math.isfinite(sum(nav.estimate.position_ned_m)):
+            return TEMPORARILY_REJECTED
+        if use_current == 1.0:
+            home = nav.position()
+        else:
+            if not all(math.isfinite(x) for x in (lat_deg, lon_deg, alt_amsl_m)) or nav.origin is None \
+                    or not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0):
+                nav.announce(WARNING, "Set home denied: need finite lat, lon, alt")
+                return DENIED
+            home = geodetic_to_ned(nav.origin, lat_deg, lon_deg, alt_amsl_m)
+            if math.hypot(*(home[:2] - nav.home_ned_m[:2])) > MAX_ITEM_DISTANCE_M \
+                    or abs(float(home[2] - nav.home_ned_m[2])) > MAX_TAKEOFF_ALT_M:
+                nav.announce(WARNING, "Set home denied: too far away")
+                return DENIED
+        nav.home_ned_m = np.array(home, dtype=float)
+        self._home_commanded = True
+        nav.announce(INFO, "Home position set")
+        return ACCEPTED
+
+    def set_roi(self, lat_deg: float = math.nan, lon_deg: float = math.nan, alt_amsl_m: float = math.nan) -> int:
+        """DO_SET_ROI_LOCATION (p5/p6 lat/lon, p7 AMSL; NaN altitude: the vehicle's): face that point in Hold and
+        Mission until DO_SET_ROI_NONE (all NaN here: clear)."""
+        nav = self.nav
+        if math.isnan(lat_deg) and math.isnan(lon_deg):
+            if nav.roi_ned_m is not None:
+                nav.announce(INFO, "ROI cleared")
+            nav.roi_ned_m = None
+            return ACCEPTED
+        if nav.estimate is None or not (math.isfinite(lat_deg) and math.isfinite(lon_deg)):
+            return DENIED
+        roi = self._point("ROI", lat_deg, lon_deg, math.nan)
+        if roi is None:
+            return DENIED
+        if math.isfinite(alt_amsl_m) and nav.origin is not None:
+            roi[2] = nav.origin.alt_amsl_m - alt_amsl_m
+        nav.roi_ned_m = roi
+        return ACCEPTED
+
+    def _face_roi(self) -> None:
+        """Turn the heading towards the ROI (re-planned when its bearing moves by more than a degree)."""
+        nav = self.nav
+        p, roi = nav.estimate.position_ned_m, nav.roi_ned_m
+        dn, de = float(roi[0] - p[0]), float(roi[1] - p[1])
+        if math.hypot(dn, de) < 1.0:  # over the ROI: no bearing to face
+            return
+        bearing = math.atan2(de, dn)
+        if abs(wrap_pi(bearing - nav.guidance.yaw_goal_rad)) > _ROI_REPLAN_RAD:
+            nav.guidance.turn_to(nav.t, bearing)
 
     def change_speed(self, speed_mps: float, speed_type: int = 1) -> int:
         """DO_CHANGE_SPEED: type 0/1 horizontal, 2 climb, 3 descent; −1 keeps, −2 restores the default."""

@@ -60,6 +60,7 @@ class Navigator:
         self.estimate: VehicleEstimate | None = None
         self.in_air = False
         self.events: list[StatusEvent] = []
+        self.roi_ned_m: np.ndarray | None = None  # DO_SET_ROI_LOCATION: faced in Hold and Mission
 
     def announce(self, severity: int, text: str) -> None:
         self.events.append(StatusEvent(severity, text[:50]))
@@ -110,6 +111,11 @@ class Navigator:
         """The reference rests where the vehicle is (on the ground, before a closed-loop stretch)."""
         est = self.estimate
         self.guidance.reset(self.t, est.position_ned_m, est.yaw_rad)
+
+    def brake_at_estimate(self) -> None:
+        """The reference takes over from where the vehicle is and how it moves, and brakes to rest (Hold)."""
+        est = self.estimate
+        self.guidance.reset(self.t, est.position_ned_m, est.yaw_rad, est.velocity_ned_mps)
 
 
 class NavigatorMode:

@@ -44,7 +44,7 @@ def vehicle():
     service.register("COMPONENT_ARM_DISARM", arm)
     service.register("MAV_CMD_NAV_TAKEOFF", takeoff)
     service.register(REPOSITION, reposition)
-    service.register(REQUEST_MESSAGE, request_message)
+    service.register(REQUEST_MESSAGE, request_message, repeatable=True)
     service.register(mavlink2.MAV_CMD_NAV_LAND, lambda req: 1 / 0)  # a buggy handler
     host.start()
     gcs = GroundLink(host.address)
@@ -124,6 +124,22 @@ def test_request_message_acks_before_it_sends(vehicle):
     assert caps & mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     assert not caps & mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
     assert caps & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT and caps & mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+
+
+def test_a_repeated_request_gets_its_message_every_time(vehicle):
+    """MAVSDK's core and its Info plugin send the identical REQUEST_MESSAGE(AUTOPILOT_VERSION) within the
+    duplicate window (confirmation 0 both times): each copy is answered with the message."""
+    gcs = vehicle["gcs"]
+    request = gcs.mav.command_long_encode(1, 1, REQUEST_MESSAGE, 0, mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                          0, 0, 0, 0, 0, 0)
+    for _ in range(3):
+        gcs.send(request)
+    got: list[str] = []
+    deadline = time.monotonic() + 2.0
+    while got.count("AUTOPILOT_VERSION") < 3 and time.monotonic() < deadline:
+        got += [m.get_type() for m in gcs.receive(0.2)]
+    assert got.count("AUTOPILOT_VERSION") == 3 and got.count("COMMAND_ACK") == 3, got
+    assert vehicle["service"].counters["duplicates"] == 0
 
 
 def test_commands_for_other_systems_are_ignored(vehicle):

@@ -6,7 +6,9 @@ after the ACK, e.g. MAV_CMD_REQUEST_MESSAGE). Unregistered commands → MAV_RESU
 
 A retransmission — the same command with the same frame and params from the same peer and source ids,
 either with ``confirmation > 0`` within ``retry_window_s`` or within ``duplicate_window_s`` — is not applied
-again: it is re-acknowledged with the first result. Cost per message is O(1) (a bounded memory of recent
+again: it is re-acknowledged with the first result. Commands registered ``repeatable`` (the message requests:
+REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, …) are answered in full on every copy: MAVSDK sends the same
+request twice (its core and its Info plugin) and each copy must get its message. Cost per message is O(1) (a bounded memory of recent
 commands); handler calls are rate limited (beyond ``max_rate_hz`` → MAV_RESULT_TEMPORARILY_REJECTED).
 """
 
@@ -92,6 +94,7 @@ class CommandService:
         self._send = send
         self.mav = mav
         self.handlers: dict[int, Handler] = {}
+        self.repeatable: set[int] = set()
         self.duplicate_window_s = duplicate_window_s
         self.retry_window_s = retry_window_s
         self.remember = remember
@@ -101,8 +104,14 @@ class CommandService:
         self._last_s: float | None = None
         self.counters = {"applied": 0, "duplicates": 0, "unsupported": 0, "rejected_rate": 0, "handler_errors": 0}
 
-    def register(self, command: int | str, handler: Handler) -> None:
-        self.handlers[command_id(command)] = handler
+    def register(self, command: int | str, handler: Handler, *, repeatable: bool = False) -> None:
+        """``repeatable``: every copy runs the handler (it only sends something, e.g. a requested message)."""
+        cid = command_id(command)
+        self.handlers[cid] = handler
+        if repeatable:
+            self.repeatable.add(cid)
+        else:
+            self.repeatable.discard(cid)
 
     def _ack(self, req: CommandRequest, outcome: CommandOutcome) -> None:
         self._send(self.mav.command_ack_encode(req.command, int(outcome.result), 0, int(outcome.result_param2),
@@ -113,7 +122,7 @@ class CommandService:
             return
         req = request_from_message(msg, peer)
         key = _key(req)
-        seen = self._recent.get(key)
+        seen = None if req.command in self.repeatable else self._recent.get(key)
         if seen is not None:
             age = now_s - seen[0]
             if age <= self.duplicate_window_s or (req.confirmation > 0 and age <= self.retry_window_s):

@@ -9,7 +9,8 @@ bounded by the number of streams.
 it answers TIMESYNC, sends what is due (broadcast to every ground station), sends HEARTBEAT and
 EXTENDED_SYS_STATE at once when arming, mode, system status or landed state change, forwards the vehicle's
 events (STATUSTEXT, MISSION_ITEM_REACHED) and registers the commands SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL,
-REQUEST_MESSAGE, REQUEST_PROTOCOL_VERSION and REQUEST_AUTOPILOT_CAPABILITIES. The builders read a
+REQUEST_MESSAGE, REQUEST_PROTOCOL_VERSION, REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION (each copy of a
+request gets its message). The builders read a
 :class:`autopilot.vehicle.vehicle.VehicleSnapshot`; docs/gcs-telemetry.md lists every field's source.
 """
 
@@ -441,10 +442,15 @@ class TelemetryService:
     def register_commands(self, commands: CommandService, now: Callable[[], float] = time.monotonic) -> None:
         self._now = now
         commands.register(M.MAV_CMD_SET_MESSAGE_INTERVAL, self._cmd_set_interval)
-        commands.register(M.MAV_CMD_GET_MESSAGE_INTERVAL, self._cmd_get_interval)
-        commands.register(M.MAV_CMD_REQUEST_MESSAGE, self._cmd_request_message)
-        commands.register(M.MAV_CMD_REQUEST_PROTOCOL_VERSION, self._cmd_request_named("PROTOCOL_VERSION"))
-        commands.register(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, self._cmd_request_named("AUTOPILOT_VERSION"))
+        # the requests answer every copy (docs/px4-interface.md §1.2: MAVSDK asks twice, the same bytes)
+        commands.register(M.MAV_CMD_GET_MESSAGE_INTERVAL, self._cmd_get_interval, repeatable=True)
+        commands.register(M.MAV_CMD_REQUEST_MESSAGE, self._cmd_request_message, repeatable=True)
+        commands.register(M.MAV_CMD_REQUEST_PROTOCOL_VERSION, self._cmd_request_named("PROTOCOL_VERSION"),
+                          repeatable=True)
+        commands.register(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, self._cmd_request_named("AUTOPILOT_VERSION"),
+                          repeatable=True)
+        # MAVProxy asks every 2 s until a HOME_POSITION arrives (TEMPORARILY_REJECTED before home exists)
+        commands.register(M.MAV_CMD_GET_HOME_POSITION, self._cmd_request_named("HOME_POSITION"), repeatable=True)
 
     def _cmd_set_interval(self, req: CommandRequest) -> int:
         return self.scheduler.set_interval(req.param(1), req.param(2), self._now())

@@ -361,6 +361,7 @@ class GcsRates:
     system_time_hz: float = 1.0
     wind_cov_hz: float = 2.0
     mission_current_hz: float = 1.0
+    highres_imu_hz: float = 0.0  # off unless asked for (MAVSDK's set_rate_imu: SET_MESSAGE_INTERVAL 105)
 
     def validate(self) -> None:
         for f in fields(self):

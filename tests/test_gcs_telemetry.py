@@ -157,9 +157,10 @@ def test_scheduler_intervals_and_bounded_sends():
     assert s.set_interval(M.MAVLINK_MSG_ID_PARAM_VALUE, 100_000, 0.0) == M.MAV_RESULT_DENIED  # not a stream
     assert s.interval_us(M.MAVLINK_MSG_ID_PARAM_VALUE) == 0
     # one call sends each stream at most once, however long the loop stalled; no burst afterwards
-    assert sorted(s.due(0.0)) == sorted(st.name for st in STREAMS)
+    on = sorted(st.name for st in STREAMS if st.name != "HIGHRES_IMU")  # (off unless asked for)
+    assert sorted(s.due(0.0)) == on
     assert s.due(0.001) == []
-    assert sorted(s.due(1000.0)) == sorted(st.name for st in STREAMS)
+    assert sorted(s.due(1000.0)) == on
     assert s.due(1000.001) == []
     # counts over 10 s of 1 ms polls follow the rates
     sent: dict[str, int] = {}
@@ -181,7 +182,7 @@ def test_every_stream_arrives_with_sane_content(sim, gcs):
     assert sim.wait(lambda v: v.commander.origin is not None)  # origin from the first 10 GPS fixes (1 s)
     got = collect(gcs, 2.5)
     for stream in STREAMS:
-        if stream.name != "MISSION_CURRENT":
+        if stream.name not in ("MISSION_CURRENT", "HIGHRES_IMU"):  # (HIGHRES_IMU: off unless asked for)
             assert stream.name in got, stream.name
     assert "MISSION_CURRENT" in got
     assert len(got["ATTITUDE"]) > 3 * len(got["GPS_RAW_INT"])  # rates differ as configured
@@ -223,13 +224,15 @@ def test_every_stream_arrives_with_sane_content(sim, gcs):
 
 
 def test_flight_states_in_heartbeat_extended_state_and_statustext(sim, gcs):
-    assert sim.wait(lambda v: v.commander.prearm_failure() is None)
+    # (an AMSL takeoff altitude needs the origin, learned from the first GPS fixes)
+    assert sim.wait(lambda v: v.commander.prearm_failure() is None and v.commander.origin is not None)
     ack = command(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     got = expect_all(gcs, {"HEARTBEAT": lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED,
                            "STATUSTEXT": lambda m: m.text == "Armed"}, 2.0)
     assert len(got) == 2 and got["HEARTBEAT"].system_status == M.MAV_STATE_ACTIVE
-    assert command(gcs, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, 6.0).result == 0
+    # PX4's param7: the takeoff altitude AMSL
+    assert command(gcs, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, HOME[2] + 6.0).result == 0
     hb = gcs.expect("HEARTBEAT", 2.0, where=lambda m: decode_custom_mode(m.custom_mode) == (4, 2))  # TAKEOFF
     assert hb is not None
     ess = gcs.expect("EXTENDED_SYS_STATE", 5.0, where=lambda m: m.landed_state == M.MAV_LANDED_STATE_IN_AIR)
@@ -353,6 +356,19 @@ def test_several_ground_stations_and_outputs(tmp_path):
         assert sim.wait(lambda v: v.config.guidance.cruise_speed_mps == 4.0)
         stats = sim.gcs.link.stats()
         assert len(stats["peers"]) == 2 and stats["outputs"] == [f"127.0.0.1:{OUTPUT_PORT}"]
+        # SET_MESSAGE_INTERVAL is per ground station: a turns ATTITUDE off and HIGHRES_IMU on (MAVSDK's
+        # set_rate_imu), b keeps the defaults
+        assert command(a, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, -1).result == 0
+        assert command(a, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_HIGHRES_IMU, 1e6 / 200).result == 0
+        collect(a, 0.2), collect(b, 0.2)
+        got_a, got_b = collect(a, 1.0), collect(b, 0.5)
+        assert "ATTITUDE" not in got_a and "ATTITUDE" in got_b and "HIGHRES_IMU" not in got_b
+        imu = got_a["HIGHRES_IMU"]
+        assert len(imu) > 20  # 200 Hz asked, the 100 Hz loop's rate at most (5x real time here)
+        assert abs(imu[-1].zacc + 9.81) < 0.5 and abs(imu[-1].pressure_alt - HOME[2]) < 1.0  # at rest at home
+        a.send(a.mav.command_long_encode(1, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE,
+                                         0, 0, 0, 0, 0, 0))
+        assert a.expect("MESSAGE_INTERVAL", 2.0).interval_us == -1
     finally:
         for g in (a, b):
             g.close()
@@ -473,10 +489,10 @@ def test_gcs_heartbeat_loss_returns_the_vehicle(tmp_path):
     g = GroundLink(sim.address)
     try:
         g.send(g.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE))
-        assert sim.wait(lambda v: v.commander.prearm_failure() is None)
+        assert sim.wait(lambda v: v.commander.prearm_failure() is None and v.commander.origin is not None)
         g.send(g.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE))
         assert command(g, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
-        assert command(g, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, 3.0).result == 0
+        assert command(g, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, HOME[2] + 3.0).result == 0
         # no more heartbeats from here on
         text = g.expect("STATUSTEXT", 15.0, where=lambda m: m.text.startswith("Failsafe: GCS link lost"))
         assert text is not None and text.text == "Failsafe: GCS link lost, returning"

@@ -307,7 +307,8 @@ class GroundStationLink:
         self.commands = CommandService(send, mav)
         self._status = status
         self.telemetry = TelemetryService(send, mav, config.gcs.rates, self.snapshot,
-                                          mission_current=self.missions.current_message, status=self._sys_status)
+                                          mission_current=self.missions.current_message, status=self._sys_status,
+                                          destinations=self.link.destinations)
         self.telemetry.register_commands(self.commands, clock)
         register_vehicle_commands(self.commands, vehicle, self.missions)
         self.setpoints = SetpointService(vehicle)  # offboard setpoints, MANUAL_CONTROL, DO_ORBIT

@@ -214,7 +214,7 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
                         ("TEL_HZ_ALTITUDE", "altitude_hz"), ("TEL_HZ_HOME", "home_position_hz"),
                         ("TEL_HZ_EXT_STATE", "extended_sys_state_hz"), ("TEL_HZ_BATTERY", "battery_status_hz"),
                         ("TEL_HZ_SYS_TIME", "system_time_hz"), ("TEL_HZ_WIND_COV", "wind_cov_hz"),
-                        ("TEL_HZ_MIS_CUR", "mission_current_hz"))],
+                        ("TEL_HZ_MIS_CUR", "mission_current_hz"), ("TEL_HZ_HR_IMU", "highres_imu_hz"))],
 ])
 
 #: Config fields (dotted path, or a whole section) that are deliberately not parameters -> why.

@@ -71,19 +71,27 @@ STREAMS: tuple[Stream, ...] = tuple(Stream(n, getattr(M, f"MAVLINK_MSG_ID_{n}"),
     ("GLOBAL_POSITION_INT", "global_position_int_hz"), ("GPS_RAW_INT", "gps_raw_int_hz"), ("VFR_HUD", "vfr_hud_hz"),
     ("ALTITUDE", "altitude_hz"), ("HOME_POSITION", "home_position_hz"),
     ("EXTENDED_SYS_STATE", "extended_sys_state_hz"), ("BATTERY_STATUS", "battery_status_hz"),
-    ("SYSTEM_TIME", "system_time_hz"), ("WIND_COV", "wind_cov_hz"), ("MISSION_CURRENT", "mission_current_hz")))
+    ("SYSTEM_TIME", "system_time_hz"), ("WIND_COV", "wind_cov_hz"), ("MISSION_CURRENT", "mission_current_hz"),
+    ("HIGHRES_IMU", "highres_imu_hz")))
 STREAM_BY_ID = {s.msgid: s for s in STREAMS}
 assert {s.rate_field for s in STREAMS} == {f.name for f in fields(GcsRates)}
 
 
 # ================================================================================================ scheduler
 class StreamScheduler:
-    """Per-message intervals (s; ``inf`` = off) and next send times, on the caller's monotonic clock."""
+    """Per-message intervals (s; ``inf`` = off) and next send times, on the caller's monotonic clock.
+
+    The default intervals (``gcs.rates``, or a SET_MESSAGE_INTERVAL without a peer) are the broadcast stream;
+    a SET_MESSAGE_INTERVAL from a ground station (``peer``) sets that station's own interval for the message
+    (PX4 keeps rates per link): it gets the message on its own schedule and is left out of the broadcast of it
+    (:meth:`overridden`), so one station's rate change does not change another's.
+    """
 
     def __init__(self, rates: GcsRates):
         self._default: dict[str, float] = {}
         self._override: dict[str, float] = {}
         self._next: dict[str, float] = {s.name: 0.0 for s in STREAMS}
+        self._peer: dict[Peer, dict[str, list[float]]] = {}  # peer → name → [interval, next]
         self.set_rates(rates)
 
     @staticmethod
@@ -91,44 +99,70 @@ class StreamScheduler:
         return math.inf if rate_hz <= 0.0 else max(1.0 / rate_hz, MIN_INTERVAL_S)
 
     def set_rates(self, rates: GcsRates) -> None:
-        """New default rates (parameters); a stream whose default changed drops its SET_MESSAGE_INTERVAL."""
+        """New default rates (parameters); a stream whose default changed drops its SET_MESSAGE_INTERVALs."""
         for s in STREAMS:
             new = self._interval(getattr(rates, s.rate_field))
             if self._default.get(s.name) != new:
                 self._default[s.name] = new
                 self._override.pop(s.name, None)
+                for own in self._peer.values():
+                    own.pop(s.name, None)
                 self._next[s.name] = 0.0  # the new rate starts now
 
-    def interval_s(self, name: str) -> float:
-        return self._override.get(name, self._default[name])
+    def interval_s(self, name: str, peer: Peer | None = None) -> float:
+        own = self._peer.get(peer, {}).get(name) if peer is not None else None
+        return own[0] if own is not None else self._override.get(name, self._default[name])
 
-    def set_interval(self, msgid: int, interval_us: float, now_s: float = 0.0) -> int:
+    def set_interval(self, msgid: int, interval_us: float, now_s: float = 0.0, peer: Peer | None = None) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: ``interval_us`` > 0 sets it (clamped to ≥ 10 ms), −1 stops the stream,
-        0 restores the default. Unknown message ids and other values → DENIED."""
+        0 restores the default — for ``peer`` only, or (None) for the broadcast. Unknown message ids and other
+        values → DENIED."""
         stream = STREAM_BY_ID.get(int(msgid)) if math.isfinite(msgid) and msgid == int(msgid) else None
         if stream is None or not math.isfinite(interval_us):
             return M.MAV_RESULT_DENIED
         if interval_us == 0:
-            self._override.pop(stream.name, None)
+            interval = None
         elif interval_us == -1:
-            self._override[stream.name] = math.inf
+            interval = math.inf
         elif interval_us > 0:
-            self._override[stream.name] = max(interval_us * 1e-6, MIN_INTERVAL_S)
+            interval = max(interval_us * 1e-6, MIN_INTERVAL_S)
         else:
             return M.MAV_RESULT_DENIED
-        self._next[stream.name] = now_s  # the new rate starts now
+        if peer is None:
+            if interval is None:
+                self._override.pop(stream.name, None)
+            else:
+                self._override[stream.name] = interval
+            self._next[stream.name] = now_s  # the new rate starts now
+        elif interval is None:
+            self._peer.get(peer, {}).pop(stream.name, None)
+        else:
+            self._peer.setdefault(peer, {})[stream.name] = [interval, now_s]
         return M.MAV_RESULT_ACCEPTED
 
-    def interval_us(self, msgid: int) -> int:
-        """MESSAGE_INTERVAL.interval_us: µs, −1 off, 0 not available (not a stream of ours)."""
+    def interval_us(self, msgid: int, peer: Peer | None = None) -> int:
+        """MESSAGE_INTERVAL.interval_us (as ``peer`` gets it): µs, −1 off, 0 not available (not a stream)."""
         stream = STREAM_BY_ID.get(int(msgid))
         if stream is None:
             return 0
-        iv = self.interval_s(stream.name)
+        iv = self.interval_s(stream.name, peer)
         return -1 if math.isinf(iv) else int(round(iv * 1e6))
 
+    def overridden(self, name: str) -> list[Peer]:
+        """The ground stations with an interval of their own for ``name`` (left out of its broadcast)."""
+        return [peer for peer, own in self._peer.items() if name in own]
+
+    def forget(self, keep) -> None:
+        """Drop the intervals of peers not in ``keep`` (ground stations gone)."""
+        for peer in [p for p in self._peer if p not in keep]:
+            del self._peer[peer]
+
+    @staticmethod
+    def _step(next_s: float, iv: float, now_s: float) -> float:
+        return next_s + iv if next_s + iv > now_s else now_s + iv  # no catch-up burst after a stall
+
     def due(self, now_s: float) -> list[str]:
-        """Streams to send now; each is rescheduled one interval on (no catch-up burst after a stall)."""
+        """Broadcast streams to send now; each is rescheduled one interval on."""
         out = []
         for name, next_s in self._next.items():
             if now_s >= next_s:
@@ -137,11 +171,23 @@ class StreamScheduler:
                     self._next[name] = math.inf
                     continue
                 out.append(name)
-                self._next[name] = next_s + iv if next_s + iv > now_s else now_s + iv
+                self._next[name] = self._step(next_s, iv, now_s)
+        return out
+
+    def due_for_peers(self, now_s: float) -> list[tuple[str, Peer]]:
+        """(stream, peer) pairs due now on the peers' own intervals."""
+        out = []
+        for peer, own in self._peer.items():
+            for name, entry in own.items():
+                iv, next_s = entry
+                if now_s >= next_s and not math.isinf(iv):
+                    out.append((name, peer))
+                    entry[1] = self._step(next_s, iv, now_s)
         return out
 
     def next_deadline_s(self) -> float:
-        return min(self._next.values())
+        own = [e[1] for o in self._peer.values() for e in o.values() if not math.isinf(e[0])]
+        return min(min(self._next.values()), min(own, default=math.inf))
 
 
 # ================================================================================================ builders
@@ -298,6 +344,27 @@ def battery_status(mav, snap: VehicleSnapshot):
                                      state, ext, 0, 0)
 
 
+#: HIGHRES_IMU.fields_updated: accelerometer and gyro (x, y, z), absolute pressure, pressure altitude, temperature.
+HIGHRES_IMU_FIELDS = 0b111111 | 1 << 9 | 1 << 11 | 1 << 12
+
+
+def highres_imu(mav, snap: VehicleSnapshot):
+    """HIGHRES_IMU (MAVSDK's ``telemetry.imu()``, ``set_rate_imu``): the IMU sample flown (specific force and body
+    rates, FRD), the pressure of the ISA standard atmosphere at the estimated altitude (hPa; the plant's
+    barometer is not forwarded) and its temperature; no magnetometer (NaN, not in fields_updated). None before
+    the first IMU sample."""
+    if snap.accel_frd_mps2 is None:
+        return None
+    ax, ay, az = (float(a) for a in snap.accel_frd_mps2)
+    gx, gy, gz = (float(w) for w in snap.body_rates_rad_s)
+    alt = (snap.origin.alt_amsl_m if snap.origin is not None else 0.0) - float(snap.position_ned_m[2])
+    temp_k = 288.15 - 0.0065 * alt
+    pressure_hpa = 1013.25 * (temp_k / 288.15) ** 5.25588
+    nan = math.nan
+    return mav.highres_imu_encode(int(snap.t_s * 1e6), ax, ay, az, gx, gy, gz, nan, nan, nan, pressure_hpa, 0.0,
+                                  alt, temp_k - 273.15, HIGHRES_IMU_FIELDS, 0)
+
+
 def system_time(mav, snap: VehicleSnapshot, unix_us: int):
     return mav.system_time_encode(int(unix_us), time_boot_ms(snap))
 
@@ -360,8 +427,10 @@ class TelemetryService:
 
     def __init__(self, send: SendFn, mav, rates: GcsRates, snapshot: SnapshotFn, *,
                  mission_current: Callable[[], Any] | None = None, status: Callable[[], dict] | None = None,
-                 unix_time_us: Callable[[], int] = lambda: time.time_ns() // 1000):
+                 unix_time_us: Callable[[], int] = lambda: time.time_ns() // 1000,
+                 destinations: Callable[[], list[Peer]] | None = None):
         self._send = send
+        self.destinations = destinations  # the ground stations a broadcast reaches (per-station intervals)
         self.mav = mav
         self.scheduler = StreamScheduler(rates)
         self.snapshot = snapshot
@@ -390,8 +459,25 @@ class TelemetryService:
             if snap.landed_state != self._last_landed:
                 self._last_landed = snap.landed_state
                 self._emit("EXTENDED_SYS_STATE", snap, None)
-        for name in self.scheduler.due(now_s):
-            self._emit(name, snap, None)
+        sched = self.scheduler
+        for name in sched.due(now_s):
+            own = sched.overridden(name)
+            if own and self.destinations is not None:  # those stations have their own interval for it
+                msg = self.build(name, snap)
+                for peer in self.destinations():
+                    if msg is not None and peer not in own:
+                        self.counters["sent"] += 1
+                        self._send(msg, peer)
+            else:
+                self._emit(name, snap, None)
+        pairs = sched.due_for_peers(now_s)
+        if pairs:
+            live = set(self.destinations()) if self.destinations is not None else None
+            for name, peer in pairs:
+                if live is None or peer in live:
+                    self._emit(name, snap, peer)
+            if live is not None:
+                sched.forget(live)
 
     def next_deadline_s(self) -> float:
         return self.scheduler.next_deadline_s()
@@ -453,13 +539,16 @@ class TelemetryService:
         commands.register(M.MAV_CMD_GET_HOME_POSITION, self._cmd_request_named("HOME_POSITION"), repeatable=True)
 
     def _cmd_set_interval(self, req: CommandRequest) -> int:
-        return self.scheduler.set_interval(req.param(1), req.param(2), self._now())
+        """For the ground station that asks (PX4 keeps rates per link), when the link knows its stations."""
+        peer = req.peer if self.destinations is not None else None
+        return self.scheduler.set_interval(req.param(1), req.param(2), self._now(), peer)
 
     def _cmd_get_interval(self, req: CommandRequest):
         msgid = req.param(1)
         if not (math.isfinite(msgid) and msgid == int(msgid) and int(msgid) in STREAM_BY_ID):
             return M.MAV_RESULT_DENIED
-        reply = self.mav.message_interval_encode(int(msgid), self.scheduler.interval_us(int(msgid)))
+        peer = req.peer if self.destinations is not None else None
+        reply = self.mav.message_interval_encode(int(msgid), self.scheduler.interval_us(int(msgid), peer))
         return CommandOutcome(M.MAV_RESULT_ACCEPTED, after_ack=lambda: self._send(reply, req.peer))
 
     def _cmd_request_message(self, req: CommandRequest):
@@ -491,7 +580,7 @@ _BUILDERS: dict[str, Callable] = {
     "ATTITUDE": attitude, "ATTITUDE_QUATERNION": attitude_quaternion, "LOCAL_POSITION_NED": local_position_ned,
     "GLOBAL_POSITION_INT": global_position_int, "GPS_RAW_INT": gps_raw_int, "VFR_HUD": vfr_hud,
     "ALTITUDE": altitude, "HOME_POSITION": home_position, "EXTENDED_SYS_STATE": extended_sys_state,
-    "BATTERY_STATUS": battery_status, "WIND_COV": wind_cov,
+    "BATTERY_STATUS": battery_status, "WIND_COV": wind_cov, "HIGHRES_IMU": highres_imu,
 }
 
 

@@ -152,6 +152,7 @@ class VehicleSnapshot:
     velocity_ned_mps: np.ndarray
     euler_rad: np.ndarray
     body_rates_rad_s: np.ndarray
+    accel_frd_mps2: np.ndarray | None  # the last IMU sample's specific force (None without one)
     thrust_n: float
     thrust_max_n: float
     battery: BatteryState
@@ -443,7 +444,9 @@ class Vehicle:
             prearm_failure=prearm, sensors_alive=not c.failsafe.sensors_lost and sensors_fresh,
             estimate_valid=sensors_fresh and math.isfinite(sum(est.position_ned_m)),
             position_ned_m=np.array(est.position_ned_m, float), velocity_ned_mps=np.array(est.velocity_ned_mps, float),
-            euler_rad=euler, body_rates_rad_s=rates, thrust_n=self._thrust_n,
+            euler_rad=euler, body_rates_rad_s=rates,
+            accel_frd_mps2=np.array(meas.accel_mps2, float) if meas is not None and meas.accel_mps2 is not None
+            else None, thrust_n=self._thrust_n,
             thrust_max_n=self.config.vehicle.thrust_max_n, battery=self.battery.state,
             battery_low=self.config.failsafe.battery_low, battery_critical=self.config.failsafe.battery_critical,
             origin=c.origin, home_ned_m=None if c.home_ned_m is None else np.array(c.home_ned_m, float),

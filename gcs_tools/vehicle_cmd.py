@@ -26,10 +26,9 @@ DESCRIPTIONS = {
            "(sensors, GPS, battery, mode) and says why it refuses; --force skips them (param2 = 21196).",
     "disarm": "Disarm the vehicle (MAV_CMD_COMPONENT_ARM_DISARM, param1 = 0). Refused in the air unless --force: "
               "then the motors stop where it is.",
-    "takeoff": "Take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF, param7 = ALT, as MAVSDK sends it to a "
-               "MAV_AUTOPILOT_GENERIC vehicle; default: the vehicle's MIS_TAKEOFF_ALT), arming first when "
-               "disarmed as QGroundControl's takeoff action does. --wait: until the climb is done and the "
-               "vehicle holds.",
+    "takeoff": "Take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF, param7 = home's altitude + ALT: AMSL, as "
+               "PX4 reads it; default: the vehicle's MIS_TAKEOFF_ALT), arming first when disarmed. --wait: "
+               "until the climb is done and the vehicle holds.",
     "land": "Land where the vehicle is (MAV_CMD_NAV_LAND). --wait: until it has landed and disarmed.",
     "rtl": "Return to launch: climb to the return altitude, fly home, land (MAV_CMD_NAV_RETURN_TO_LAUNCH). "
            "--wait: until it has landed and disarmed.",
@@ -120,11 +119,21 @@ def cmd_disarm(args, link: Link) -> int:
     return 0
 
 
+def home_amsl_m(link: Link) -> float:
+    """Home's altitude (m AMSL) from HOME_POSITION (asked for with MAV_CMD_REQUEST_MESSAGE)."""
+    ml = link.mavutil.mavlink
+    if _command(link, ml.MAV_CMD_REQUEST_MESSAGE, ml.MAVLINK_MSG_ID_HOME_POSITION) == ml.MAV_RESULT_ACCEPTED:
+        home = link.recv("HOME_POSITION", 2.0)
+        if home is not None:
+            return home.altitude * 1e-3
+    raise VehicleError("the vehicle has no home position yet (no GPS fix?)")
+
+
 def cmd_takeoff(args, link: Link) -> int:
     ml = link.mavutil.mavlink
+    alt = NAN if args.altitude is None else home_amsl_m(link) + args.altitude  # PX4's param7: AMSL
     if not is_armed(link):
         send(link, "arm", ml.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-    alt = NAN if args.altitude is None else args.altitude
     send(link, "takeoff" if args.altitude is None else f"takeoff to {args.altitude:g} m",
          ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN, alt)
     if args.wait:

@@ -205,7 +205,7 @@ def test_bad_input_during_a_flight_changes_nothing(tmp_path):
         lat, lon = home.latitude * 1e-7, home.longitude * 1e-7
         good = [item_message(g.mav, _wp(i, lat + 1e-4 * i, lon), 1, 1) for i in range(3)]
         assert upload(g, good).type == MissionResult.ACCEPTED
-        for cmd, params in ((M.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), (M.MAV_CMD_NAV_TAKEOFF, (0,) * 6 + (3.0,))):
+        for cmd, params in ((M.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), (M.MAV_CMD_NAV_TAKEOFF, (0,) * 6 + (home.altitude * 1e-3 + 3.0,))):
             g.send(g.mav.command_long_encode(1, 1, cmd, 0, *params, *(0,) * (7 - len(params))))
             assert g.expect("COMMAND_ACK", 2.0, where=lambda m, c=cmd: m.command == c).result == 0
         assert g.expect("GLOBAL_POSITION_INT", 15.0, where=lambda m: m.relative_alt > 2_900) is not None

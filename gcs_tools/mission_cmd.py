@@ -253,7 +253,9 @@ def cmd_run(args, link: Link) -> int:
         result = _command(link, command, *params)
         if result != ml.MAV_RESULT_ACCEPTED:
             raise VehicleError(f"{name} refused (MAV_RESULT {result})")
-    total = len(plan.items)
+    # NAV_RETURN_TO_LAUNCH hands over to Return without a MISSION_ITEM_REACHED (as PX4, and MAVSDK expects):
+    # the return leg is not an item to reach
+    total = sum(1 for it in plan.items if it.command != MavCmd.NAV_RETURN_TO_LAUNCH)
     ends_landed = bool(plan.items) and plan.items[-1].command in (MavCmd.NAV_LAND, MavCmd.NAV_RETURN_TO_LAUNCH)
     start = time.monotonic()
     reached: set[int] = set()

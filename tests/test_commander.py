@@ -587,3 +587,26 @@ def test_loiter_unlimited_pause_continue_roi_and_set_home():
     f.run(90.0, until=lambda sp: not sp.armed)
     assert f.vehicle.p == pytest.approx([10.0, 10.0, 0.0], abs=0.2)
     assert_smooth(f)
+
+
+def test_a_wpl_files_home_line_uploaded_as_item_0_is_not_flown():
+    """MAVProxy's ``wp load`` uploads a QGC WPL 110 file's line 0 (home: frame GLOBAL, current 1, ground AMSL)
+    as item 0: it is recognised as the planned home, the mission starts at item 1 (no descent to the ground)."""
+    home_item = MissionItem(MavCmd.NAV_WAYPOINT, MavFrame.GLOBAL, 0.0, 0.0, 0.0, 0.0, ORIGIN.lat_deg, ORIGIN.lon_deg,
+                            ORIGIN.alt_amsl_m, current=True)
+    takeoff = MissionItem(MavCmd.NAV_TAKEOFF, MavFrame.GLOBAL_RELATIVE_ALT, param4=math.nan, x_lat=ORIGIN.lat_deg,
+                          y_lon=ORIGIN.lon_deg, z_alt=6.0)
+    f = Flight(mission=numbered(home_item, takeoff, waypoint(20.0, 0.0, 6.0)))
+    f.cmd.arm()
+    assert f.cmd.mission_start(0) == ACCEPTED
+    f.run(60.0, until=lambda sp: f.cmd.mission.state is MissionState.COMPLETE)
+    assert [s for _, s in f.reached] == [1, 2]
+    first_up = next(i for i, (_, _, p) in enumerate(f.log) if p[2] < -5.9)
+    assert min(-p[2] for _, _, p in f.log[first_up:]) > 5.0  # never back down to the ground
+    # the same line 0 away from home (or not marked current) is an ordinary item
+    moved = dataclasses.replace(home_item, x_lat=ned_to_geodetic(ORIGIN, [30.0, 0.0, 0.0])[0])
+    g = Flight(mission=numbered(moved, waypoint(20.0, 0.0, 6.0)))
+    g.cmd.arm()
+    g.cmd.mission_start(0)
+    g.run(3.0)
+    assert g.cmd.mission.current == 0

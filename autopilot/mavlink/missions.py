@@ -42,7 +42,7 @@ def item_from_message(msg) -> MissionItem:
         x, y = float(msg.x), float(msg.y)
     return MissionItem(command=msg.command, frame=msg.frame, param1=msg.param1, param2=msg.param2,
                        param3=msg.param3, param4=msg.param4, x_lat=x, y_lon=y, z_alt=msg.z, seq=msg.seq,
-                       autocontinue=bool(msg.autocontinue))
+                       autocontinue=bool(msg.autocontinue), current=bool(msg.current))
 
 
 def _to_int(value: float, scale: float) -> int:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import struct
 import zlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from enum import IntEnum
 from typing import Iterable, Sequence
 
@@ -90,6 +90,8 @@ class MissionItem:
     z_alt: float = NAN
     seq: int = 0
     autocontinue: bool = True
+    #: the upload's ``current`` flag (a QGC WPL 110 file's line 0, its home, has it set); not part of equality
+    current: bool = field(default=False, compare=False)
 
     @property
     def params(self) -> tuple[float, float, float, float, float, float, float]:

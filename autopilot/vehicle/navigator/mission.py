@@ -6,6 +6,10 @@ a climb to the takeoff altitude before the first position item. Each position it
 hold). DO_CHANGE_SPEED completes at once; NAV_RETURN_TO_LAUNCH ends the mission in Return (without a
 MISSION_ITEM_REACHED, as MAVSDK expects); NAV_LAND lands (reached at touchdown). After the last item: Hold.
 A new upload while flying restarts at item 0; a cleared mission holds.
+
+Item 0 as a planned home (MAVProxy's ``wp load`` of a QGC WPL 110 file uploads the file's line 0, ArduPilot's home
+slot): a NAV_WAYPOINT in MAV_FRAME_GLOBAL with ``current`` set, within the acceptance radius (NAV_ACC_RAD) of
+home and 1 m of home's altitude AMSL, is not flown — the mission starts at item 1 (docs/px4-interface.md §9).
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.guidance.geo import geodetic_to_ned
-from autopilot.vehicle.mission import GLOBAL_FRAMES, MavCmd, MissionItem, MissionState
+from autopilot.vehicle.mission import GLOBAL_FRAMES, MavCmd, MavFrame, MissionItem, MissionState
 from autopilot.vehicle.modes import FlightMode
 from autopilot.vehicle.navigator.base import INFO, LANDING, TAKING_OFF, WARNING, Navigator, NavigatorMode
 from autopilot.vehicle.navigator.landing import Landing
@@ -25,6 +29,8 @@ from autopilot.vehicle.types import Output
 
 #: Mission positions farther than this from home are skipped (a typo, not a destination).
 MAX_ITEM_DISTANCE_M = 20_000.0
+#: A planned-home item 0 is within this of home's altitude AMSL (m).
+HOME_ITEM_ALT_TOLERANCE_M = 1.0
 #: Items with a target of their own (DO_CHANGE_SPEED and NAV_RETURN_TO_LAUNCH are handled apart).
 _FLOWN_ITEMS = (MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_TIME, MavCmd.NAV_DELAY, MavCmd.NAV_TAKEOFF, MavCmd.NAV_LAND)
 
@@ -67,6 +73,7 @@ class MissionMode(NavigatorMode):
             self._start_item(nav, ex.current)
             return
         nav.rest_at_estimate()
+        ex.current = self._past_home(nav, ex.current)
         first = ex.items[ex.current] if ex.current < len(ex) else None
         if first is not None and first.command == MavCmd.NAV_TAKEOFF:
             self._start_item(nav, ex.current)
@@ -131,6 +138,7 @@ class MissionMode(NavigatorMode):
     def _start_item(self, nav: Navigator, index: int) -> None:
         """Fly item ``index`` (DO_CHANGE_SPEED items complete at once, so loop)."""
         ex = nav.mission
+        index = self._past_home(nav, index)
         while True:
             if index > ex.last_index():
                 self._finish(nav, then=FlightMode.HOLD)
@@ -202,6 +210,21 @@ class MissionMode(NavigatorMode):
         self.item = None
         nav.announce(INFO, "Mission finished")
         self._next = then
+
+    @staticmethod
+    def _past_home(nav: Navigator, index: int) -> int:
+        """``index``, or 1 if it is 0 and item 0 is a planned home (see the module docstring)."""
+        ex = nav.mission
+        if index != 0 or len(ex) < 2 or nav.origin is None or nav.home_ned_m is None:
+            return index
+        item = ex.items[0]
+        if not (item.command == MavCmd.NAV_WAYPOINT and item.frame == MavFrame.GLOBAL and item.current
+                and item.has_position and math.isfinite(item.z_alt)):
+            return index
+        ned = geodetic_to_ned(nav.origin, item.x_lat, item.y_lon, item.z_alt)
+        home = nav.home_ned_m
+        near = math.hypot(ned[0] - home[0], ned[1] - home[1]) <= nav.config.guidance.acceptance_radius_m
+        return 1 if near and abs(float(ned[2] - home[2])) <= HOME_ITEM_ALT_TOLERANCE_M else index
 
     def _position(self, nav: Navigator, item: MissionItem) -> np.ndarray | None:
         """NED target of an item; the current reference fills what it leaves out; None if it cannot be flown."""

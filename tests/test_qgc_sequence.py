@@ -116,6 +116,13 @@ class Qgc:
                     if time.monotonic() >= deadline:
                         return None
 
+    def expect_stream(self, kind: str, timeout_s: float):
+        """The next streamed ``kind`` (not one received before this call)."""
+        with self.cond:
+            before = self.last.get(kind)
+        assert self.wait(lambda: self.last.get(kind) is not before and kind in self.last, timeout_s), kind
+        return self.last[kind]
+
     def wait(self, cond, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
@@ -401,6 +408,9 @@ def test_start_mission_then_rtl(qgc):
     since = qgc.mark()
     assert qgc.set_mode(MISSION), qgc.texts[-4:]
     assert qgc.arm(), qgc.texts[-4:]
+    # home is where it armed (PX4): the last test landed it away from the plant's start
+    home = qgc.expect_stream("HOME_POSITION", 5.0)
+    home_lat, home_lon = home.latitude * 1e-7, home.longitude * 1e-7
     for seq in range(len(items)):
         assert qgc.expect("MISSION_ITEM_REACHED", 40.0, lambda m, s=seq: m.seq == s, since) is not None, \
             (seq, qgc.texts[-6:])
@@ -408,5 +418,5 @@ def test_start_mission_then_rtl(qgc):
     assert qgc.distance_m(*last) < 1.5 and abs(qgc.position()[3] - 4.0) < 0.5
     assert qgc.set_mode(RTL), qgc.texts[-4:]
     on_the_ground(qgc, 60.0)
-    assert qgc.distance_m(*HOME[:2]) < 1.5 and qgc.lowest_m > -0.3
+    assert qgc.distance_m(home_lat, home_lon) < 1.5 and qgc.lowest_m > -0.3
     assert not any("Failsafe" in t for t in qgc.texts), qgc.texts

@@ -200,12 +200,17 @@ def _home(link: Link) -> tuple[float, float, float] | None:
     return None
 
 
-def _command(link: Link, command: int, *params: float) -> int:
-    """COMMAND_LONG with retransmissions (confirmation counts up); returns MAV_RESULT."""
+def _command(link: Link, command: int, *params: float, frame: int | None = None) -> int:
+    """COMMAND_LONG with retransmissions (confirmation counts up), or COMMAND_INT in ``frame`` (params 5/6 in
+    degrees, NaN → INT32_MAX; resent as is); returns MAV_RESULT."""
     sysid, compid = link.target
     p = list(params) + [0.0] * (7 - len(params))
+    xy = [0x7FFFFFFF if math.isnan(v) else int(round(v * 1e7)) for v in p[4:6]]
     for confirmation in range(RETRIES + 1):
-        link.send(link.mav.command_long_encode(sysid, compid, command, confirmation, *p))
+        if frame is None:
+            link.send(link.mav.command_long_encode(sysid, compid, command, confirmation, *p))
+        else:
+            link.send(link.mav.command_int_encode(sysid, compid, frame, command, 0, 0, *p[:4], *xy, p[6]))
         ack = link.recv("COMMAND_ACK", DEFAULT_TIMEOUT_S, where=lambda m: m.command == command)
         if ack is not None and ack.result != link.mavutil.mavlink.MAV_RESULT_IN_PROGRESS:
             return ack.result

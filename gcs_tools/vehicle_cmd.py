@@ -26,9 +26,10 @@ DESCRIPTIONS = {
            "(sensors, GPS, battery, mode) and says why it refuses; --force skips them (param2 = 21196).",
     "disarm": "Disarm the vehicle (MAV_CMD_COMPONENT_ARM_DISARM, param1 = 0). Refused in the air unless --force: "
               "then the motors stop where it is.",
-    "takeoff": "Take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF, param7 = home's altitude + ALT: AMSL, as "
-               "PX4 reads it; default: the vehicle's MIS_TAKEOFF_ALT), arming first when disarmed. --wait: "
-               "until the climb is done and the vehicle holds.",
+    "takeoff": "Take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF as COMMAND_INT in "
+               "MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, z = ALT; default: the vehicle's MIS_TAKEOFF_ALT, a COMMAND_LONG "
+               "with all params NaN as MAVSDK sends it to PX4), arming first when disarmed. --wait: until the "
+               "climb is done and the vehicle holds.",
     "land": "Land where the vehicle is (MAV_CMD_NAV_LAND). --wait: until it has landed and disarmed.",
     "rtl": "Return to launch: climb to the return altitude, fly home, land (MAV_CMD_NAV_RETURN_TO_LAUNCH). "
            "--wait: until it has landed and disarmed.",
@@ -57,10 +58,11 @@ def _reasons(link: Link, seconds: float = 0.3) -> list[str]:
     return out
 
 
-def send(link: Link, what: str, command: int, *params: float) -> None:
-    """Send ``command``; VehicleError (with the vehicle's reason) unless it is ACCEPTED."""
+def send(link: Link, what: str, command: int, *params: float, frame: int | None = None) -> None:
+    """Send ``command`` (COMMAND_INT in ``frame`` if given); VehicleError (with the vehicle's reason) unless it is
+    ACCEPTED."""
     ml = link.mavutil.mavlink
-    result = _command(link, command, *params)
+    result = _command(link, command, *params, frame=frame)
     if result != ml.MAV_RESULT_ACCEPTED:
         reasons = _reasons(link)
         why = f": {'; '.join(reasons)}" if reasons else ""
@@ -119,23 +121,15 @@ def cmd_disarm(args, link: Link) -> int:
     return 0
 
 
-def home_amsl_m(link: Link) -> float:
-    """Home's altitude (m AMSL) from HOME_POSITION (asked for with MAV_CMD_REQUEST_MESSAGE)."""
-    ml = link.mavutil.mavlink
-    if _command(link, ml.MAV_CMD_REQUEST_MESSAGE, ml.MAVLINK_MSG_ID_HOME_POSITION) == ml.MAV_RESULT_ACCEPTED:
-        home = link.recv("HOME_POSITION", 2.0)
-        if home is not None:
-            return home.altitude * 1e-3
-    raise VehicleError("the vehicle has no home position yet (no GPS fix?)")
-
-
 def cmd_takeoff(args, link: Link) -> int:
     ml = link.mavutil.mavlink
-    alt = NAN if args.altitude is None else home_amsl_m(link) + args.altitude  # PX4's param7: AMSL
     if not is_armed(link):
         send(link, "arm", ml.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-    send(link, "takeoff" if args.altitude is None else f"takeoff to {args.altitude:g} m",
-         ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN, alt)
+    if args.altitude is None:
+        send(link, "takeoff", ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN, NAN)
+    else:  # above home whatever the vehicle reads a COMMAND_LONG's param7 as (PX4: AMSL)
+        send(link, f"takeoff to {args.altitude:g} m", ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN,
+             args.altitude, frame=ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
     if args.wait:
         wait_takeoff(link, args.max_time)
     return 0

@@ -139,8 +139,9 @@ class Bench:
 
     def takeoff(self, alt_m: float = 5.0) -> None:
         self.arm_and_wait()
-        home_amsl_m = self.commander.home_geodetic()[2]  # PX4's param7: AMSL
-        assert self.command(M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, home_amsl_m + alt_m) == M.MAV_RESULT_ACCEPTED
+        # above home in either profile (a COMMAND_LONG's param7 is AMSL for PX4)
+        assert self.command(M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, alt_m,
+                            frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) == M.MAV_RESULT_ACCEPTED
         assert self.run(30.0, until=lambda: self.commander.mode.name == "HOLD" and self.commander.in_air)
 
     def series(self, since_s: float = 0.0, flying: bool = False):

@@ -116,7 +116,8 @@ def test_mavwp_wpl_file_round_trip(vehicle, tmp_path):
 def test_sitl_mission_run_flies_the_plan(vehicle):
     r = sitl("mission", "run", str(EXAMPLES / "square.plan"), "--max-time", "120", timeout_s=150.0)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "6/7 items reached" in r.stdout and "landed and disarmed" in r.stdout  # the RTL item has no "reached"
+    # the RTL item hands over to Return (no MISSION_ITEM_REACHED): not an item missed
+    assert "6/6 items reached" in r.stdout and "landed and disarmed" in r.stdout
     assert "max altitude 12.0 m" in r.stdout  # 10 m items, 12 m corner; the RTL altitude is 12 m here
 
 
@@ -205,9 +206,12 @@ def test_bad_input_during_a_flight_changes_nothing(tmp_path):
         lat, lon = home.latitude * 1e-7, home.longitude * 1e-7
         good = [item_message(g.mav, _wp(i, lat + 1e-4 * i, lon), 1, 1) for i in range(3)]
         assert upload(g, good).type == MissionResult.ACCEPTED
-        for cmd, params in ((M.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), (M.MAV_CMD_NAV_TAKEOFF, (0,) * 6 + (home.altitude * 1e-3 + 3.0,))):
-            g.send(g.mav.command_long_encode(1, 1, cmd, 0, *params, *(0,) * (7 - len(params))))
-            assert g.expect("COMMAND_ACK", 2.0, where=lambda m, c=cmd: m.command == c).result == 0
+        g.send(g.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+        assert g.expect("COMMAND_ACK", 2.0, where=lambda m: m.command == M.MAV_CMD_COMPONENT_ARM_DISARM).result == 0
+        # above home in either profile (a COMMAND_LONG's param7 is AMSL for PX4)
+        g.send(g.mav.command_int_encode(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_TAKEOFF, 0, 0,
+                                        0, 0, 0, math.nan, 2**31 - 1, 2**31 - 1, 3.0))
+        assert g.expect("COMMAND_ACK", 2.0, where=lambda m: m.command == M.MAV_CMD_NAV_TAKEOFF).result == 0
         assert g.expect("GLOBAL_POSITION_INT", 15.0, where=lambda m: m.relative_alt > 2_900) is not None
         time.sleep(2.0)  # baseline hover
         t_flood = time.monotonic()

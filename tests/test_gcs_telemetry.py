@@ -123,6 +123,14 @@ def command(g, cmd, *params, timeout_s=2.0):
     return g.expect("COMMAND_ACK", timeout_s, where=lambda m: m.command == cmd)
 
 
+def takeoff_above_home(g, alt_m: float, timeout_s: float = 2.0):
+    """NAV_TAKEOFF as COMMAND_INT in GLOBAL_RELATIVE_ALT_INT: above home in either profile (a COMMAND_LONG's param7
+    is AMSL for PX4)."""
+    g.send(g.mav.command_int_encode(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0,
+                                    math.nan, 2**31 - 1, 2**31 - 1, alt_m))
+    return g.expect("COMMAND_ACK", timeout_s, where=lambda m: m.command == M.MAV_CMD_NAV_TAKEOFF)
+
+
 def expect_all(g, wanted: dict, timeout_s: float = 3.0) -> dict:
     """The first message of each type in ``wanted`` (type -> predicate) arriving within ``timeout_s``, in any order."""
     found: dict = {}
@@ -224,15 +232,13 @@ def test_every_stream_arrives_with_sane_content(sim, gcs):
 
 
 def test_flight_states_in_heartbeat_extended_state_and_statustext(sim, gcs):
-    # (an AMSL takeoff altitude needs the origin, learned from the first GPS fixes)
-    assert sim.wait(lambda v: v.commander.prearm_failure() is None and v.commander.origin is not None)
+    assert sim.wait(lambda v: v.commander.prearm_failure() is None)
     ack = command(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     got = expect_all(gcs, {"HEARTBEAT": lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED,
                            "STATUSTEXT": lambda m: m.text == "Armed"}, 2.0)
     assert len(got) == 2 and got["HEARTBEAT"].system_status == M.MAV_STATE_ACTIVE
-    # PX4's param7: the takeoff altitude AMSL
-    assert command(gcs, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, HOME[2] + 6.0).result == 0
+    assert takeoff_above_home(gcs, 6.0).result == 0
     hb = gcs.expect("HEARTBEAT", 2.0, where=lambda m: decode_custom_mode(m.custom_mode) == (4, 2))  # TAKEOFF
     assert hb is not None
     ess = gcs.expect("EXTENDED_SYS_STATE", 5.0, where=lambda m: m.landed_state == M.MAV_LANDED_STATE_IN_AIR)
@@ -489,10 +495,10 @@ def test_gcs_heartbeat_loss_returns_the_vehicle(tmp_path):
     g = GroundLink(sim.address)
     try:
         g.send(g.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE))
-        assert sim.wait(lambda v: v.commander.prearm_failure() is None and v.commander.origin is not None)
+        assert sim.wait(lambda v: v.commander.prearm_failure() is None)
         g.send(g.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE))
         assert command(g, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
-        assert command(g, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, HOME[2] + 3.0).result == 0
+        assert takeoff_above_home(g, 3.0).result == 0
         # no more heartbeats from here on
         text = g.expect("STATUSTEXT", 15.0, where=lambda m: m.text.startswith("Failsafe: GCS link lost"))
         assert text is not None and text.text == "Failsafe: GCS link lost, returning"

@@ -14,8 +14,7 @@ own, so no ground station to lose) watches the vehicle and waits for it on the g
 
 Examples that depend on work not on this branch are marked xfail with the missing piece named: geofence and
 mission_import strictly (mission_type 1/2, the geofence/rally work: they always fail without it, so they flip
-on merge); firmware_version (the REQUEST_MESSAGE retransmission fix) and goto (DO_REPOSITION accepted while
-taking off) not strictly, since without those fixes they fail only in a race — drop their marks with the fix.
+on merge).
 """
 
 from __future__ import annotations
@@ -209,11 +208,10 @@ POSCTL, ORBIT, OFFBOARD = 0x00030000, 0x01030000, 0x00060000
 
 
 # ---------------------------------------------------------------------------------------------- on the ground
-@pytest.mark.xfail(strict=False, reason="needs the REQUEST_MESSAGE retransmission fix (issue 10 §4, px4 helper): "
-                                        "MAVSDK's Info plugin asks twice and the copy gets no AUTOPILOT_VERSION "
-                                        "(1 run in 4 before the fix: not strict, a pass by chance is possible)")
 def test_firmware_version(vehicle):
-    for _ in range(5):  # fails 1 run in 4 before the fix: 5 runs make a pass by chance unlikely (0.24)
+    # MAVSDK's Info plugin asks again for AUTOPILOT_VERSION (the same bytes) and waits only 0.5 s: every copy of a
+    # request gets its message. Failed 1 run in 4 before that: 5 runs make a pass by chance unlikely (0.24)
+    for _ in range(5):
         out = run_example(vehicle, "firmware_version", 30.0)
         assert "flight_sw_major" in out, out
 
@@ -299,7 +297,9 @@ def test_do_orbit(vehicle):
     assert late and max(abs(r - 10.0) for r in late) < 0.6, (min(late), max(late))
     assert abs(mon.position()[2] - 10.0) < 1.0 or mon.custom_mode == 0x05040000  # returning
     on_the_ground(vehicle)
-    assert mon.distance_m(*HOME[:2]) < 2.0, mon.texts[-8:]  # (a failsafe on the way shows in its messages)
+    # home is where the example armed (PX4 sets it on arming), wherever the examples before left the vehicle
+    home = mon.last["HOME_POSITION"]
+    assert mon.distance_m(home.latitude * 1e-7, home.longitude * 1e-7) < 2.0, mon.texts[-8:]
 
 
 def test_manual_control(vehicle):
@@ -318,10 +318,9 @@ def test_manual_control(vehicle):
     on_the_ground(vehicle, 180.0)
 
 
-@pytest.mark.xfail(strict=False, reason="needs DO_REPOSITION accepted while taking off (issue 10 §1, px4 helper): "
-                                        "the example sends goto_location 1 s after takeoff(), a race with the "
-                                        "landed detector here (passes when the vehicle is in the air by then)")
 def test_goto(vehicle):
+    # goto_location comes 1 s after takeoff(): DO_REPOSITION is accepted in any armed state (still climbing off
+    # the ground, landed state not yet IN_AIR)
     on_the_ground(vehicle)
     mon = vehicle["monitor"]
     target = (47.397606, 8.543060)

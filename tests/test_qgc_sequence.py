@@ -30,10 +30,11 @@ from autopilot.config import GcsParams
 from autopilot.mavlink.px4_params import qgc_setup_incomplete
 from gcs_tools.launch import TwoProcessFlight
 
-#: The SET_MODE message and QGC's setup parameters come with the PX4 profile (gcs.profile, the px4a branch): until it
-#: is merged these steps fail; the mark goes away by itself when it is.
-needs_px4_profile = pytest.mark.xfail(not hasattr(GcsParams, "profile"), strict=True,
-                                      reason="needs gcs.profile px4: SET_MODE and QGC's setup parameters (px4a)")
+#: QGroundControl flies a vehicle with these sequences only through its PX4 plugin, i.e. with the PX4 profile
+#: (gcs.profile px4: MAV_AUTOPILOT_PX4, SET_MODE, the setup parameters, PX4's NAV_TAKEOFF altitude — the px4a
+#: branch). Before it is merged the module is skipped; it runs by itself once it is.
+pytestmark = pytest.mark.skipif(not hasattr(GcsParams, "profile"),
+                                reason="needs gcs.profile px4 (MAV_AUTOPILOT_PX4, SET_MODE: the px4a branch)")
 
 QGC_PORT = 25230  # where the autopilot sends its stream; QGC listens (udpin) there (test ports 25000-25999)
 HOME = (47.397742, 8.545594, 488.0)  # the plant's default home
@@ -256,7 +257,6 @@ def test_connect_sequence_version_protocol_metadata(qgc):
         assert ack is not None and ack.result in (M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED)
 
 
-@needs_px4_profile
 def test_connect_sequence_every_parameter_and_no_setup_popup(qgc):
     """PARAM_REQUEST_LIST, then PARAM_REQUEST_READ by index for the gaps (ParameterManager); then QGC's PX4 setup
     pages must all be complete (no "components require setup" popup, no missing parameter)."""
@@ -323,7 +323,6 @@ def test_connect_sequence_mission_fence_and_rally_download(qgc):
 
 
 # ------------------------------------------------------------------------------------------------ flying
-@needs_px4_profile
 def test_mode_change_by_set_mode(qgc):
     """QGC's flight-mode menu (PX4 plugin): the SET_MODE message, success when the HEARTBEAT shows the mode."""
     assert qgc.custom_mode == HOLD
@@ -390,7 +389,6 @@ def test_orbit(qgc):
     assert qgc.custom_mode == ORBIT
 
 
-@needs_px4_profile
 def test_land(qgc):
     """QGC's Land (guidedModeLand, PX4 plugin): SET_MODE AUTO.LAND; lands where it is and disarms."""
     lat, lon, _, _ = qgc.position()
@@ -399,7 +397,6 @@ def test_land(qgc):
     assert qgc.distance_m(lat, lon) < 2.0 and abs(qgc.position()[3]) < 0.3
 
 
-@needs_px4_profile
 def test_start_mission_then_rtl(qgc):
     """QGC's Start Mission (PX4 plugin startMission): upload, SET_MODE Mission, then arm; the mission is flown
     from item 0. Then QGC's RTL (guidedModeRTL): SET_MODE AUTO.RTL, home and land."""

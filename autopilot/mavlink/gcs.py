@@ -310,7 +310,10 @@ class GroundStationLink:
                                           mission_current=self.missions.current_message, status=self._sys_status,
                                           destinations=self.link.destinations)
         self.telemetry.register_commands(self.commands, clock)
-        register_vehicle_commands(self.commands, vehicle, self.missions)
+        # PX4's reading of NAV_TAKEOFF / DO_REPOSITION (AMSL, yaw in rad) only where the vehicle presents PX4's
+        # interface: MAVSDK sends a GENERIC vehicle the takeoff altitude above home
+        register_vehicle_commands(self.commands, vehicle, self.missions,
+                                  px4=getattr(config.gcs, "profile", "generic") == "px4")
         self.setpoints = SetpointService(vehicle)  # offboard setpoints, MANUAL_CONTROL, DO_ORBIT
         self.setpoints.register_commands(self.commands)
         self.router = router

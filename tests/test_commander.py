@@ -610,3 +610,23 @@ def test_a_wpl_files_home_line_uploaded_as_item_0_is_not_flown():
     g.cmd.mission_start(0)
     g.run(3.0)
     assert g.cmd.mission.current == 0
+
+
+def test_an_roi_is_faced_on_the_orbit_and_the_yaw_never_steps():
+    f = Flight()
+    f.takeoff(5.0)
+    centre = ned_to_geodetic(ORIGIN, [0.0, 10.0, 0.0])
+    assert f.cmd.orbit(5.0, 1.0, 0.0, centre[0], centre[1], ORIGIN.alt_amsl_m + 5.0) == ACCEPTED
+    f.run(25.0)
+    assert f.cmd.mode is FlightMode.ORBIT
+    roi = ned_to_geodetic(ORIGIN, [40.0, 10.0, 0.0])
+    assert f.cmd.set_roi(roi[0], roi[1], ORIGIN.alt_amsl_m) == ACCEPTED
+    start = len(f.log)
+    f.run(10.0)
+    assert _yaw_error_to(f, (40.0, 10.0)) < math.radians(2.0)
+    assert f.cmd.set_roi() == ACCEPTED
+    f.run(3.0)
+    yaws = [sp.reference.yaw_rad for _, sp, _ in f.log[start - 1:]]
+    rate_max = f.config.guidance.yaw_rate_max_rad_s
+    assert max(abs(b - a) for a, b in zip(yaws, yaws[1:])) <= rate_max * DT * 1.01  # set and cleared: no step
+    assert abs(yaws[-1] - yaws[-50]) < 1e-6  # cleared: the heading is held

@@ -361,6 +361,9 @@ def test_go_to_location(qgc):
     p1 −1, p2 1, p3 0, p4 NaN, x/y the clicked point, z = the vehicle's current altitude AMSL."""
     lat, lon, amsl, _ = qgc.position()
     target = offset(HOME[0], HOME[1], 12.0, 0.0)
+    # without MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (p2 bit 0) PX4 does not take it
+    ack = qgc.command_int(M.MAV_CMD_DO_REPOSITION, M.MAV_FRAME_GLOBAL, -1.0, 0.0, 0.0, NAN, *target, amsl)
+    assert ack is not None and ack.result == M.MAV_RESULT_UNSUPPORTED
     ack = qgc.command_int(M.MAV_CMD_DO_REPOSITION, M.MAV_FRAME_GLOBAL, -1.0, 1.0, 0.0, NAN, *target, amsl)
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     assert qgc.wait(lambda: qgc.distance_m(*target) < 1.0, 30.0), qgc.distance_m(*target)

@@ -630,8 +630,8 @@ class Commander:
         return ACCEPTED
 
     def set_roi(self, lat_deg: float = math.nan, lon_deg: float = math.nan, alt_amsl_m: float = math.nan) -> int:
-        """DO_SET_ROI_LOCATION (p5/p6 lat/lon, p7 AMSL; NaN altitude: the vehicle's): face that point in Hold and
-        Mission until DO_SET_ROI_NONE (all NaN here: clear)."""
+        """DO_SET_ROI_LOCATION (p5/p6 lat/lon, p7 AMSL; NaN altitude: the vehicle's): face that point in Hold,
+        Mission and on an Orbit's circle until DO_SET_ROI_NONE (all NaN here: clear)."""
         nav = self.nav
         if math.isnan(lat_deg) and math.isnan(lon_deg):
             if nav.roi_ned_m is not None:

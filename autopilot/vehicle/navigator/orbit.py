@@ -15,6 +15,11 @@ turning to the orbit's heading; CIRCLE — the exact circle θ(t) from a cosine 
     p = c + r (cos θ, sin θ),   v = r θ̇ (−sin θ, cos θ),   a = r θ̈ (−sin θ, cos θ) − r θ̇² (cos θ, sin θ)
 
 A new DO_ORBIT while orbiting brakes along the circle's tangent and approaches the new circle.
+
+A region of interest (DO_SET_ROI_LOCATION, ``nav.roi_ned_m``) overrides the yaw behaviour on the circle: the
+heading tracks the bearing to the ROI (its rate as feed-forward, the error closed at :data:`ROI_YAW_GAIN`), within
+``yaw_rate_max_rad_s`` and ``yaw_acc_max_rad_s2``, so setting or clearing it never steps the yaw reference (cleared,
+the heading is held where it is).
 """
 
 from __future__ import annotations
@@ -36,6 +41,8 @@ CENTRIPETAL_FRACTION = 0.8
 #: The tangential speed ramp accelerates at this fraction of the horizontal acceleration limit.
 TANGENTIAL_FRACTION = 0.5
 MIN_RADIUS_M = 1.0
+#: 1/s: how fast the heading closes its error to the ROI's bearing (on top of the bearing's own rate)
+ROI_YAW_GAIN = 2.0
 FRONT_TO_CENTRE, INITIAL_HEADING, UNCONTROLLED, FRONT_TANGENT, RC_CONTROLLED, UNCHANGED = range(6)
 
 
@@ -115,6 +122,7 @@ class OrbitMode(NavigatorMode):
         self._yaw_offset = 0.0  # ψ = θ + offset (face the centre / tangent), or the constant heading
         self._follows_theta = False
         self._ref: Reference | None = None
+        self._roi_yaw: tuple[float, float, float] | None = None  # (t, yaw, yaw rate) while facing the ROI
 
     def on_activation(self, nav: Navigator) -> None:
         if not nav.in_air:  # (the commander only enters Orbit in the air)
@@ -167,8 +175,41 @@ class OrbitMode(NavigatorMode):
             self._follows_theta = rel is not None
             self.phase = OrbitPhase.CIRCLE
         if self.phase is OrbitPhase.CIRCLE:
-            self._ref = self._circle(t)
+            ref = self._circle(t)
+            if nav.roi_ned_m is not None:
+                ref = self._face_roi(nav, ref)
+            elif self._roi_yaw is not None:  # the ROI was cleared: hold the heading it left
+                self._follows_theta, self._yaw_offset, self._roi_yaw = False, self._roi_yaw[1], None
+                ref = self._circle(t)
+            self._ref = ref
         return None
+
+    def _face_roi(self, nav: Navigator, ref: Reference) -> Reference:
+        """``ref`` with its yaw turned towards the ROI: bearing-rate feed-forward plus ROI_YAW_GAIN × error,
+        limited in rate and acceleration; it starts from the circle's own yaw state."""
+        g, t = nav.config.guidance, nav.t
+        if self._roi_yaw is None:
+            self._roi_yaw = (t, float(ref.yaw_rad), float(ref.yaw_rate_rad_s))
+        t0, yaw, rate = self._roi_yaw
+        dt = t - t0
+        pn, pe = float(ref.position_ned_m[0]), float(ref.position_ned_m[1])
+        vn, ve = float(ref.velocity_ned_mps[0]), float(ref.velocity_ned_mps[1])
+        dn, de = float(nav.roi_ned_m[0]) - pn, float(nav.roi_ned_m[1]) - pe
+        d2 = dn * dn + de * de
+        if d2 < 1.0:  # over the ROI: no bearing, stop turning
+            want = 0.0
+        else:
+            bearing_rate = (de * vn - dn * ve) / d2
+            want = bearing_rate + ROI_YAW_GAIN * math.remainder(math.atan2(de, dn) - yaw, 2.0 * math.pi)
+        want = max(-g.yaw_rate_max_rad_s, min(g.yaw_rate_max_rad_s, want))
+        step = g.yaw_acc_max_rad_s2 * dt
+        new_rate = rate + max(-step, min(step, want - rate))
+        acc = (new_rate - rate) / dt if dt > 0.0 else 0.0
+        yaw += 0.5 * (rate + new_rate) * dt
+        self._roi_yaw = (t, yaw, new_rate)
+        return Reference(position_ned_m=ref.position_ned_m, velocity_ned_mps=ref.velocity_ned_mps,
+                         acceleration_ned_mps2=ref.acceleration_ned_mps2, yaw_rad=yaw, yaw_rate_rad_s=new_rate,
+                         yaw_acc_rad_s2=acc)
 
     def _circle(self, t: float) -> Reference:
         req = self.request

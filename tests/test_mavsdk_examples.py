@@ -286,6 +286,7 @@ def test_offboard_velocity_ned(vehicle):
 def test_do_orbit(vehicle):
     on_the_ground(vehicle)
     mon = vehicle["monitor"]
+    launch = mon.position()  # home is where it arms: the previous example may have landed it away from HOME
     centre = (47.398036222362471, 8.5450146439425509)
     radii = []
     with Example(vehicle, "do_orbit") as ex:
@@ -299,7 +300,7 @@ def test_do_orbit(vehicle):
     assert late and max(abs(r - 10.0) for r in late) < 0.6, (min(late), max(late))
     assert abs(mon.position()[2] - 10.0) < 1.0 or mon.custom_mode == 0x05040000  # returning
     on_the_ground(vehicle)
-    assert mon.distance_m(*HOME[:2]) < 2.0, mon.texts[-8:]  # (a failsafe on the way shows in its messages)
+    assert mon.distance_m(*launch[:2]) < 2.0, " | ".join(mon.texts[-10:])  # (a failsafe on the way shows in its messages)
 
 
 def test_manual_control(vehicle):

@@ -6,8 +6,11 @@ the expected one is dropped and the expected one re-requested at once; a stale r
 dropped (the timeout re-requests). The new mission replaces the old only when every item arrived and is
 valid; any error ACK leaves the old one. Download is served statelessly: MISSION_REQUEST_LIST → MISSION_COUNT,
 MISSION_REQUEST_INT → MISSION_ITEM_INT and legacy MISSION_REQUEST → legacy MISSION_ITEM (in the form asked,
-as PX4). Fence and rally plans are not stored: empty ones are accepted and listed as empty, others refused
-with MAV_MISSION_UNSUPPORTED. MISSION_CURRENT / MISSION_ITEM_REACHED builders are here for the app.
+as PX4). The same transfers carry the geofence (mission_type 1: polygon vertices, circles, return point —
+:mod:`autopilot.vehicle.geofence`) and the rally points (mission_type 2, :mod:`autopilot.vehicle.rally`), each
+validated by its own module and atomic in the same way; one upload (of any type) at a time. MISSION_CLEAR_ALL
+clears the type it names (MAV_MISSION_TYPE_ALL: all three). MISSION_CURRENT / MISSION_ITEM_REACHED builders are
+here for the app.
 """
 
 from __future__ import annotations
@@ -20,8 +23,10 @@ from typing import Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.service import Peer, SendFn, addressed_to_us
+from autopilot.vehicle.geofence import FencePlan, fence_plan, validate_fence_item
 from autopilot.vehicle.mission import (GLOBAL_FRAMES, NAN, Mission, MissionExecutor, MissionItem, MissionResult,
                                        validate_item, validate_mission)
+from autopilot.vehicle.rally import RallyPlan, rally_plan, validate_rally_item
 
 log = logging.getLogger(__name__)
 
@@ -30,6 +35,9 @@ TYPE_MISSION = mavlink2.MAV_MISSION_TYPE_MISSION
 TYPE_FENCE = mavlink2.MAV_MISSION_TYPE_FENCE
 TYPE_RALLY = mavlink2.MAV_MISSION_TYPE_RALLY
 TYPE_ALL = mavlink2.MAV_MISSION_TYPE_ALL
+TYPE_NAMES = {TYPE_MISSION: "mission", TYPE_FENCE: "fence", TYPE_RALLY: "rally"}
+#: per mission_type: the check of one item as it arrives
+_ITEM_CHECKS = {TYPE_MISSION: validate_item, TYPE_FENCE: validate_fence_item, TYPE_RALLY: validate_rally_item}
 
 
 def item_from_message(msg) -> MissionItem:
@@ -74,6 +82,7 @@ class _Upload:
     target: tuple[int, int]  # the uploader's (sysid, compid)
     count: int
     int_form: bool
+    mission_type: int = TYPE_MISSION
     items: list[MissionItem] = field(default_factory=list)
     deadline_s: float = 0.0
     retries_left: int = 0
@@ -108,7 +117,7 @@ class MissionService:
         self.ack_replay_s = ack_replay_s
         self._announced: tuple | None = None  # the MISSION_CURRENT content last broadcast
         self._upload: _Upload | None = None
-        self._last_upload: tuple[Peer, int, int, float] | None = None  # peer, count, result, time
+        self._last_upload: tuple[Peer, int, int, float, int] | None = None  # peer, count, result, time, type
         self._now_s = 0.0
         self.counters = {"uploads": 0, "refused": 0, "cancelled": 0, "re_requests": 0}
 
@@ -149,11 +158,38 @@ class MissionService:
 
     def _request(self, up: _Upload, seq: int) -> None:
         enc = self.mav.mission_request_int_encode if up.int_form else self.mav.mission_request_encode
-        self._send(enc(up.target[0], up.target[1], seq, TYPE_MISSION), up.peer)
+        self._send(enc(up.target[0], up.target[1], seq, up.mission_type), up.peer)
         up.deadline_s = self._now_s + self.item_timeout_s
 
     def _replace(self, mission: Mission) -> None:
         self.executor.replace(mission)  # MISSION_CURRENT follows at the next poll, after the final ACK
+
+    def _stored(self, mission_type: int) -> tuple[MissionItem, ...]:
+        ex = self.executor
+        return {TYPE_MISSION: ex.mission.items, TYPE_FENCE: ex.fence.items, TYPE_RALLY: ex.rally.items}[mission_type]
+
+    def _store(self, mission_type: int, items: tuple[MissionItem, ...]) -> MissionResult:
+        """Validate a complete upload of ``mission_type`` and hand it to the executor; the old plan stays unless
+        ACCEPTED."""
+        if mission_type == TYPE_MISSION:
+            result, _ = validate_mission(items, self.max_items)
+            if result == MissionResult.ACCEPTED:
+                self._replace(Mission(items))
+            return result
+        result, _, plan = (fence_plan if mission_type == TYPE_FENCE else rally_plan)(items)
+        if result == MissionResult.ACCEPTED and mission_type == TYPE_FENCE:
+            self.executor.fence = plan
+        elif result == MissionResult.ACCEPTED:
+            self.executor.rally = plan
+        return result
+
+    def _clear(self, mission_type: int) -> None:
+        if mission_type in (TYPE_MISSION, TYPE_ALL):
+            self._replace(Mission())
+        if mission_type in (TYPE_FENCE, TYPE_ALL):
+            self.executor.fence = FencePlan()
+        if mission_type in (TYPE_RALLY, TYPE_ALL):
+            self.executor.rally = RallyPlan()
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
         if not addressed_to_us(msg):
@@ -165,59 +201,68 @@ class MissionService:
         if kind == "MISSION_COUNT":
             self._on_count(msg, peer, target, mission_type)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-            if mission_type == TYPE_MISSION:
-                self._on_item(msg, peer, target)
+            self._on_item(msg, peer, target, mission_type)
         elif kind == "MISSION_REQUEST_LIST":
-            count = len(self.mission) if mission_type == TYPE_MISSION else 0
+            if mission_type not in TYPE_NAMES:
+                self._ack(peer, target, MissionResult.UNSUPPORTED, mission_type)
+                return
+            count = len(self._stored(mission_type))
             self._send(self.mav.mission_count_encode(target[0], target[1], count, mission_type), peer)
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            if mission_type == TYPE_MISSION and 0 <= msg.seq < len(self.mission):
-                item = self.mission.items[msg.seq]
-                self._send(item_message(self.mav, item, *target, current=item.seq == self.executor.current,
-                                        int_form=kind == "MISSION_REQUEST_INT"), peer)
+            items = self._stored(mission_type) if mission_type in TYPE_NAMES else ()
+            if 0 <= msg.seq < len(items):
+                item = items[msg.seq]
+                current = mission_type == TYPE_MISSION and item.seq == self.executor.current
+                self._send(item_message(self.mav, item, *target, current=current,
+                                        int_form=kind == "MISSION_REQUEST_INT", mission_type=mission_type), peer)
             else:
                 self._ack(peer, target, MissionResult.INVALID_SEQUENCE, mission_type)
         elif kind == "MISSION_ACK":
             up = self._upload
-            if up is not None and up.peer == peer and mission_type == TYPE_MISSION \
+            if up is not None and up.peer == peer and mission_type == up.mission_type \
                     and msg.type != MissionResult.ACCEPTED:
-                log.info("mission upload cancelled by the ground station (%s)", msg.type)
+                log.info("%s upload cancelled by the ground station (%s)", TYPE_NAMES[up.mission_type], msg.type)
                 self._upload = None
                 self.counters["cancelled"] += 1
         elif kind == "MISSION_CLEAR_ALL":
-            if mission_type in (TYPE_MISSION, TYPE_ALL):
-                self._replace(Mission())
+            if mission_type not in TYPE_NAMES and mission_type != TYPE_ALL:
+                self._ack(peer, target, MissionResult.UNSUPPORTED, mission_type)
+                return
+            self._clear(mission_type)
             self._ack(peer, target, MissionResult.ACCEPTED, mission_type)
         elif kind == "MISSION_SET_CURRENT":
             self.set_current(msg.seq)
 
     def _on_count(self, msg, peer: Peer, target, mission_type: int) -> None:
         count = msg.count
-        if mission_type != TYPE_MISSION:  # fence / rally: nothing stored, an empty plan is fine
-            ok = mission_type in (TYPE_FENCE, TYPE_RALLY) and count == 0
-            self._ack(peer, target, MissionResult.ACCEPTED if ok else MissionResult.UNSUPPORTED, mission_type)
+        if mission_type not in TYPE_NAMES:
+            self._ack(peer, target, MissionResult.UNSUPPORTED, mission_type)
             return
         if self._upload is not None and self._upload.peer != peer:
-            self._ack(peer, target, MissionResult.DENIED)  # busy with another ground station
+            self._ack(peer, target, MissionResult.DENIED, mission_type)  # busy with another ground station
             return
         if count > self.max_items:
-            self._finish(peer, target, count, MissionResult.NO_SPACE)
+            self._finish(peer, target, count, MissionResult.NO_SPACE, mission_type)
             return
         if count == 0:  # an empty upload clears (spec)
             self._upload = None
-            self._replace(Mission())
-            self._finish(peer, target, 0, MissionResult.ACCEPTED)
+            self._clear(mission_type)
+            self._finish(peer, target, 0, MissionResult.ACCEPTED, mission_type)
             return
-        self._upload = _Upload(peer, target, count, int_form=True, retries_left=self.retries)
+        self._upload = _Upload(peer, target, count, int_form=True, mission_type=mission_type,
+                               retries_left=self.retries)
         self._request(self._upload, 0)
 
-    def _on_item(self, msg, peer: Peer, target) -> None:
+    def _on_item(self, msg, peer: Peer, target, mission_type: int) -> None:
         up = self._upload
         if up is None or up.peer != peer:
             last = self._last_upload
-            if last is not None and last[0] == peer and msg.seq == last[1] - 1 \
+            if last is not None and last[0] == peer and msg.seq == last[1] - 1 and mission_type == last[4] \
                     and self._now_s - last[3] <= self.ack_replay_s:
-                self._ack(peer, target, last[2])  # our final ACK was lost: the GCS repeats its last item
+                self._ack(peer, target, last[2], mission_type)  # our final ACK was lost: the GCS repeats its last item
+            return
+        if mission_type != up.mission_type:  # not part of this transfer: refused, the transfer goes on
+            self._ack(peer, target, MissionResult.INVALID, mission_type)
             return
         expected = len(up.items)
         if msg.seq >= up.count:
@@ -229,7 +274,7 @@ class MissionService:
                 self._request(up, expected)
             return  # a stale repeat of an earlier item: the timeout re-requests if needed
         item = item_from_message(msg)
-        result = validate_item(item)
+        result = _ITEM_CHECKS[up.mission_type](item)
         if result != MissionResult.ACCEPTED:
             self._fail(result)
             return
@@ -239,27 +284,26 @@ class MissionService:
         if len(up.items) < up.count:
             self._request(up, len(up.items))
             return
-        result, _ = validate_mission(up.items, self.max_items)
+        result = self._store(up.mission_type, tuple(up.items))
         if result == MissionResult.ACCEPTED:
             self._upload = None
             self.counters["uploads"] += 1
-            self._replace(Mission(tuple(up.items)))
-            self._finish(up.peer, up.target, up.count, result)
+            self._finish(up.peer, up.target, up.count, result, up.mission_type)
         else:
             self._fail(result)
 
     def _fail(self, result: MissionResult) -> None:
         up = self._upload
         self._upload = None
-        log.info("mission upload refused: %s (item %d of %d); previous mission kept", result.name,
-                 len(up.items), up.count)
-        self._finish(up.peer, up.target, up.count, result)
+        log.info("%s upload refused: %s (item %d of %d); previous one kept", TYPE_NAMES[up.mission_type],
+                 result.name, len(up.items), up.count)
+        self._finish(up.peer, up.target, up.count, result, up.mission_type)
 
-    def _finish(self, peer: Peer, target, count: int, result: MissionResult) -> None:
+    def _finish(self, peer: Peer, target, count: int, result: MissionResult, mission_type: int = TYPE_MISSION) -> None:
         if result != MissionResult.ACCEPTED:
             self.counters["refused"] += 1
-        self._last_upload = (peer, count, int(result), self._now_s)
-        self._ack(peer, target, result)
+        self._last_upload = (peer, count, int(result), self._now_s, mission_type)
+        self._ack(peer, target, result, mission_type)
 
     def poll(self, now_s: float) -> None:
         self._now_s = now_s
@@ -272,10 +316,11 @@ class MissionService:
             self.counters["re_requests"] += 1
             self._request(up, len(up.items))
         else:
-            log.info("mission upload timed out at item %d of %d; previous mission kept", len(up.items), up.count)
+            log.info("%s upload timed out at item %d of %d; previous one kept", TYPE_NAMES[up.mission_type],
+                     len(up.items), up.count)
             self._upload = None
             self.counters["cancelled"] += 1
-            self._ack(up.peer, up.target, MissionResult.OPERATION_CANCELLED)
+            self._ack(up.peer, up.target, MissionResult.OPERATION_CANCELLED, up.mission_type)
 
     # -- command adapters (register with the command service) ----------------------------------
 

@@ -229,15 +229,23 @@ def _renumbered(items: Iterable[MissionItem]):
 
 
 class MissionExecutor:
-    """The one owner of the vehicle's mission: the accepted plan and how far it has been flown.
+    """The one owner of the vehicle's plans: the accepted mission and how far it has been flown, and the
+    accepted geofence (:attr:`fence`, mission_type 1) and rally points (:attr:`rally`, mission_type 2).
 
-    The MAVLink mission service hands it validated missions (:meth:`replace`) and reads it back for downloads
-    and MISSION_CURRENT; the Mission mode (:mod:`autopilot.vehicle.navigator.mission`) flies it, advancing
-    :attr:`current` and queueing MISSION_ITEM_REACHED seqs in :attr:`reached`. :attr:`version` counts
-    replacements, so a flying Mission mode sees a new upload at its next tick.
+    The MAVLink mission service hands it validated plans (:meth:`replace`, or a new :attr:`fence` /
+    :attr:`rally`) and reads them back for downloads and MISSION_CURRENT; the Mission mode
+    (:mod:`autopilot.vehicle.navigator.mission`) flies the mission, advancing :attr:`current` and queueing
+    MISSION_ITEM_REACHED seqs in :attr:`reached`; the commander checks the fence and Return reads the rally
+    points. :attr:`version` counts mission replacements, so a flying Mission mode sees a new upload at its next
+    tick. All three survive a vehicle rebuilt after a physics reset.
     """
 
     def __init__(self, mission: Mission | None = None):
+        from autopilot.vehicle.geofence import FencePlan  # (they build on this module's items)
+        from autopilot.vehicle.rally import RallyPlan
+
+        self.fence = FencePlan()
+        self.rally = RallyPlan()
         self.mission = mission or Mission()
         self.version = 0
         self.current = 0  # index (= seq) of the item being flown or to fly next

@@ -266,7 +266,10 @@ class CommanderParams:
     takeoff_speed_mps: float = 1.5  # MPC_TKO_SPEED
     land_speed_mps: float = 0.7  # final descent, MPC_LAND_SPEED
     land_slow_alt_m: float = 4.0  # descend at descent_speed_mps down to this height, MPC_LAND_ALT2
-    rtl_return_alt_m: float = 30.0  # RTL_RETURN_ALT (MAVSDK's set_return_to_launch_altitude)
+    rtl_return_alt_m: float = 30.0  # RTL_RETURN_ALT (MAVSDK's set_return_to_launch_altitude), above the destination
+    rtl_min_dist_m: float = 10.0  # RTL_MIN_DIST: closer (horizontally) to the destination, the return altitude
+    # follows the RTL_CONE_ANG cone (over the destination: no climb)
+    rtl_cone_angle_deg: int = 45  # RTL_CONE_ANG: half angle of that cone [deg], 0 off (always RTL_RETURN_ALT)
     disarm_land_s: float = 2.0  # auto-disarm after touchdown, COM_DISARM_LAND
     disarm_preflight_s: float = 10.0  # auto-disarm when armed but never took off; 0 = never, COM_DISARM_PRFLT
     land_vz_max_mps: float = 0.25  # landed: |vz| below, LNDMC_Z_VEL_MAX
@@ -280,12 +283,16 @@ class CommanderParams:
         check_positive(self, "takeoff_alt_m", "takeoff_speed_mps", "land_speed_mps", "land_slow_alt_m",
                        "rtl_return_alt_m", "land_vz_max_mps", "land_vxy_max_mps", "land_thrust_ratio",
                        "land_detect_s", "land_alt_max_m", "takeoff_detect_alt_m")
-        check_positive(self, "disarm_land_s", "disarm_preflight_s", allow_zero=True)
+        check_positive(self, "disarm_land_s", "disarm_preflight_s", "rtl_min_dist_m", allow_zero=True)
+        check(0 <= self.rtl_cone_angle_deg <= 89, "rtl_cone_angle_deg", "must be in [0, 89]",
+              self.rtl_cone_angle_deg)
         check(self.land_thrust_ratio < 1.0, "land_thrust_ratio", "must be < 1", self.land_thrust_ratio)
 
 
 #: Failsafe action codes (PX4's NAV_DLL_ACT numbering): 0 none (warn only), 1 hold, 2 return, 3 land.
 FAILSAFE_ACTIONS = (0, 1, 2, 3)
+#: GF_ACTION values (PX4's): 0 none, 1 warning, 2 hold, 3 return, 4 terminate (flown as land), 5 land.
+GEOFENCE_ACTIONS = (0, 1, 2, 3, 4, 5)
 
 
 @dataclass(frozen=True)
@@ -305,6 +312,9 @@ class FailsafeParams:
     offboard_loss_action: int = 1  # COM_OBL_RC_ACT (here in NAV_DLL_ACT numbering): 0 none, 1 hold, 2 return, 3 land
     manual_loss_timeout_s: float = 0.5  # no MANUAL_CONTROL this long: sticks lost, COM_RC_LOSS_T
     manual_loss_action: int = 2  # NAV_RCL_ACT (in Position mode): 0 none, 1 hold, 2 return, 3 land
+    geofence_action: int = 2  # GF_ACTION (PX4's values): 0 none, 1 warning, 2 hold, 3 return, 4 terminate (here: land), 5 land
+    geofence_max_hor_dist_m: float = 0.0  # GF_MAX_HOR_DIST: farthest horizontal distance from home [m], 0 off
+    geofence_max_ver_dist_m: float = 0.0  # GF_MAX_VER_DIST: highest height above home [m], 0 off
 
     def validate(self) -> None:
         check_positive(self, "gcs_loss_timeout_s", "sensor_timeout_s", "sensor_loss_descent_mps",
@@ -317,6 +327,9 @@ class FailsafeParams:
         for name in ("offboard_loss_action", "manual_loss_action"):
             check(getattr(self, name) in FAILSAFE_ACTIONS, name, "must be 0 none, 1 hold, 2 return or 3 land",
                   getattr(self, name))
+        check(self.geofence_action in GEOFENCE_ACTIONS, "geofence_action",
+              "must be 0 none, 1 warning, 2 hold, 3 return, 4 terminate (land) or 5 land", self.geofence_action)
+        check_positive(self, "geofence_max_hor_dist_m", "geofence_max_ver_dist_m", allow_zero=True)
         check(self.sensor_loss_thrust_step < 0.5, "sensor_loss_thrust_step", "must be < 0.5",
               self.sensor_loss_thrust_step)
         check(0.0 <= self.battery_critical < self.battery_low < 1.0, "battery_low",

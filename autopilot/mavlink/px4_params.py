@@ -96,9 +96,9 @@ PX4_PARAMS: tuple[Px4Param, ...] = (
     _p("MPC_XY_VEL_MAX", REAL32, 12.0, "QGC", "optional: maximumHorizontalSpeedMultirotor() (go-to speed slider)",
        config_path="guidance.max_speed_mps"),
     _p("GF_MAX_HOR_DIST", REAL32, 0.0, "QGC", "optional: GeoFenceController (circular fence radius, 0 off)",
-       note="no config field yet: issue 10 §3"),
+       config_path="failsafe.geofence_max_hor_dist_m"),
     _p("GF_MAX_VER_DIST", REAL32, 0.0, "QGC", "optional: GeoFenceController (altitude ceiling above home, 0 off)",
-       note="no config field yet: issue 10 §3"),
+       config_path="failsafe.geofence_max_ver_dist_m"),
     _p("COM_DISARM_LAND", REAL32, 2.0, "QGC", "optional: autoDisarmParameter() (auto-disarm countdown)",
        config_path="commander.disarm_land_s"),
     _p("SYS_HITL", INT32, 0, "QGC", "optional: parametersReadyPreChecks() warns 'HITL is enabled' when 1",
@@ -134,13 +134,13 @@ PX4_PARAMS: tuple[Px4Param, ...] = (
        note="no config field yet"),
     _p("RTL_LAND_DELAY", REAL32, 0.0, "QGC", "settable: RTL delay before landing [s], -1 loiter", note="no config field yet"),
     _p("RTL_MIN_DIST", REAL32, 10.0, "QGC", "settable: inside this horizontal radius the return altitude follows "
-       "the RTL_CONE_ANG cone (over the destination: no climb)", note="no config field yet"),
+       "the RTL_CONE_ANG cone (over the destination: no climb)", config_path="commander.rtl_min_dist_m"),
     _p("RTL_CONE_ANG", INT32, 45, "QGC", "settable: return-altitude cone half angle [deg], 0 off",
-       note="no config field yet"),
+       config_path="commander.rtl_cone_angle_deg"),
     _p("RTL_TYPE", INT32, 0, "QGC", "settable: 0 = closest of home and rally points, direct path",
        note="only 0 is emulated"),
     _p("GF_ACTION", INT32, 2, "QGC", "settable: breach action 0 None, 1 Warning, 2 Hold, 3 Return, 4 Terminate, "
-       "5 Land", note="no config field yet"),
+       "5 Land", config_path="failsafe.geofence_action", note="4 Terminate is flown as Land (docs/geofence.md)"),
     _p("GF_PREDICT", INT32, 0, "QGC", "settable: predictive breach (experimental in PX4); only 0 is emulated"),
     # -- already in params.py under these names (listed so the mapping is in one place) ----------------------------
     _p("NAV_ACC_RAD", REAL32, 1.0, "QGC", "optional: default acceptance radius [m]",

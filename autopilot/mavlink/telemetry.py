@@ -169,7 +169,8 @@ def gps_healthy(snap: VehicleSnapshot) -> bool:
 
 
 def sys_status(mav, snap: VehicleSnapshot, load: float = 0.0, errors_comm: int = 0):
-    """SYS_STATUS: sensors present/enabled/healthy (incl. the pre-arm bit), loop load, battery."""
+    """SYS_STATUS: sensors present/enabled/healthy (incl. the pre-arm bit and the geofence: present, enabled
+    while one is enforced, healthy unless breached), loop load, battery."""
     health = 0
     if snap.sensors_alive:
         health |= _IMU | CONTROLS
@@ -182,8 +183,10 @@ def sys_status(mav, snap: VehicleSnapshot, load: float = 0.0, errors_comm: int =
         health |= M.MAV_SYS_STATUS_SENSOR_BATTERY
     if snap.prearm_ok:
         health |= M.MAV_SYS_STATUS_PREARM_CHECK
-    present = SENSORS | CONTROLS
-    enabled = SENSORS | (CONTROLS if snap.armed else 0)
+    if not snap.geofence_breached:  # (MAVProxy says "fence breach" when the bit is present and unhealthy)
+        health |= M.MAV_SYS_STATUS_GEOFENCE
+    present = SENSORS | CONTROLS | M.MAV_SYS_STATUS_GEOFENCE
+    enabled = SENSORS | (CONTROLS if snap.armed else 0) | (M.MAV_SYS_STATUS_GEOFENCE if snap.geofence_enabled else 0)
     return mav.sys_status_encode(present, enabled, health & present, _int_or(load, 1000.0, 0, 0, 1000),
                                  _int_or(b.voltage_v, 1000.0, UINT16_MAX, 0, UINT16_MAX - 1),
                                  _int_or(b.current_a, 100.0, -1, -1, INT16_MAX),

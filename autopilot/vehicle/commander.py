@@ -20,7 +20,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.config import AutopilotConfig
 from autopilot.guidance.geo import GeoOrigin, geodetic_to_ned, ned_to_geodetic
-from autopilot.vehicle.failsafe import FailsafeAction, FailsafeMonitor
+from autopilot.vehicle.failsafe import FailsafeAction, FailsafeEvent, FailsafeMonitor
+from autopilot.vehicle.geofence import GeofenceMonitor, fence_violation
 from autopilot.vehicle.hover_thrust import MAX_SPEED_MPS, HoverThrustEstimator
 from autopilot.vehicle.landed import LandedDetector
 from autopilot.vehicle.mission import MissionExecutor, MissionState, whole_number
@@ -48,6 +49,9 @@ _DESCEND, _OFFBOARD, _POSCTL = FlightMode.DESCEND, FlightMode.OFFBOARD, FlightMo
 #: Stream-loss failsafe actions (FailsafeParams numbering, as NAV_DLL_ACT): the mode each leads to.
 _STREAM_LOSS_MODES = {1: FlightMode.HOLD, 2: FlightMode.RETURN, 3: FlightMode.LAND}
 _STREAM_LOSS_VERBS = {0: "", 1: ", holding", 2: ", returning", 3: ", landing"}
+#: GF_ACTION (PX4's values) → the failsafe action; 4 Terminate is flown as Land (docs/geofence.md).
+_GEOFENCE_ACTIONS = {1: FailsafeAction.NONE, 2: FailsafeAction.HOLD, 3: FailsafeAction.RETURN,
+                     4: FailsafeAction.LAND, 5: FailsafeAction.LAND}
 #: Highest takeoff altitude accepted (m above home).
 MAX_TAKEOFF_ALT_M = 10_000.0
 
@@ -62,6 +66,7 @@ class Commander:
         self.nav = Navigator(config, mission if mission is not None else MissionExecutor(), self.hover, origin)
         self.landed = LandedDetector(config.commander)
         self.failsafe = FailsafeMonitor(config.failsafe)
+        self.geofence = GeofenceMonitor()
         self.armed = False
         self.mode = FlightMode.HOLD
         self.task: NavigatorMode = HoldMode()
@@ -175,6 +180,9 @@ class Commander:
         # failsafes (usually nothing to do)
         events = self.failsafe.update(inputs.gcs_link_alive, inputs.sensors_alive, inputs.battery_remaining, armed,
                                       in_air, inputs.control_alive)
+        breach = self._check_geofence(in_air)
+        if breach is not None:
+            events = [*events, breach]
         if events or self.mode is _DESCEND:
             self._apply_failsafes(events)
         if self.mode is _OFFBOARD or self.mode is _POSCTL:
@@ -250,6 +258,41 @@ class Commander:
             self._enter(FlightMode.RETURN)
         elif action is FailsafeAction.HOLD and self.mode not in (FlightMode.LAND, FlightMode.RETURN):
             self._enter(FlightMode.HOLD)
+
+    @property
+    def geofence_enabled(self) -> bool:
+        """A fence is enforced: GF_ACTION is not 0 and areas were uploaded or a GF_MAX_* limit is set."""
+        fp = self.config.failsafe
+        return fp.geofence_action != 0 and self.geofence.active(
+            self.nav.mission.fence, fp.geofence_max_hor_dist_m, fp.geofence_max_ver_dist_m)
+
+    @property
+    def geofence_breached(self) -> bool:
+        return self.geofence.breached
+
+    def _check_geofence(self, in_air: bool) -> FailsafeEvent | None:
+        """The geofence in the air: a new excursion → a failsafe event with GF_ACTION's action (once)."""
+        nav = self.nav
+        if not in_air or not self.geofence_enabled or not math.isfinite(sum(nav.estimate.position_ned_m)):
+            self.geofence.reset()
+            return None
+        fp = self.config.failsafe
+        breach = self.geofence.update(nav.mission.fence, nav.origin, nav.estimate.position_ned_m, nav.home_ned_m,
+                                      fp.geofence_action, fp.geofence_max_hor_dist_m, fp.geofence_max_ver_dist_m)
+        if breach is None:
+            return None
+        action = _GEOFENCE_ACTIONS[breach.action]
+        severity = WARNING if action is FailsafeAction.NONE else CRITICAL
+        return FailsafeEvent("geofence_breach", action, severity, breach.text)
+
+    def outside_geofence(self, target_ned_m) -> bool:
+        """``target_ned_m`` breaks the enforced fence (a DO_REPOSITION target is then refused)."""
+        if not self.geofence_enabled:
+            return False
+        fp, nav = self.config.failsafe, self.nav
+        local = self.geofence.local(nav.mission.fence, nav.origin)
+        return fence_violation(local, target_ned_m, nav.home_ned_m, fp.geofence_max_hor_dist_m,
+                               fp.geofence_max_ver_dist_m) is not None
 
     def _auto_disarm(self) -> None:
         """Disarm after disarm_land_s waiting on the ground after a flight or a landing (disarm_preflight_s if
@@ -516,6 +559,9 @@ class Commander:
             target[2] = float(home[2]) - alt_m if relative_alt else nav.origin.alt_amsl_m - alt_m
             if target[2] > float(home[2]):
                 return DENIED  # below home: that is a landing, not a reposition
+        if self.outside_geofence(target):
+            nav.announce(WARNING, "Reposition denied: outside the geofence")
+            return DENIED
         speed = None
         if math.isfinite(speed_mps) and speed_mps > 0.0:
             speed = min(speed_mps, self.config.guidance.max_speed_mps)

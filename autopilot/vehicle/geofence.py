@@ -195,9 +195,8 @@ def fence_violation(fence: LocalFence | None, position_ned_m, home_ned_m, max_ho
     return None
 
 
-#: GF_ACTION (PX4's values) → what the commander does: 0 none, 1 warning, 2 Hold, 3 Return, 4 Terminate (here:
-#: Land — a simulator has no flight termination worth emulating), 5 Land.
-GF_ACTIONS = (0, 1, 2, 3, 4, 5)
+#: GF_ACTION (PX4's values, config.GEOFENCE_ACTIONS) → the verb of the STATUSTEXT; 4 Terminate is flown as Land
+#: (no flight termination: the vehicle would fall out of the sky of a simulator for nothing).
 _VERBS = {0: "", 1: "", 2: ", holding", 3: ", returning", 4: ", landing", 5: ", landing"}
 
 
@@ -249,4 +248,4 @@ class GeofenceMonitor:
 
 
 __all__ = ["FenceCmd", "FencePolygon", "FenceCircle", "FencePlan", "LocalFence", "GeofenceMonitor", "Breach",
-           "GF_ACTIONS", "fence_plan", "validate_fence_item", "inside_polygon", "fence_violation"]
+           "fence_plan", "validate_fence_item", "inside_polygon", "fence_violation"]

@@ -166,6 +166,8 @@ class VehicleSnapshot:
     wind_std_vertical_mps: float
     mission: MissionProgress
     controller_errors: int
+    geofence_enabled: bool = False  # a fence is enforced (SYS_STATUS MAV_SYS_STATUS_GEOFENCE enabled)
+    geofence_breached: bool = False  # the vehicle is outside it (the bit's health cleared)
 
 
 class Vehicle:
@@ -450,7 +452,8 @@ class Vehicle:
             home_geodetic=c.home_geodetic(), gps=self.gps,
             wind_ned_mps=None if w is None else np.array(w, float),
             wind_std_horizontal_mps=self.wind.std_horizontal_mps, wind_std_vertical_mps=self.wind.std_vertical_mps,
-            mission=c.mission_progress(), controller_errors=self.controller_errors)
+            mission=c.mission_progress(), controller_errors=self.controller_errors,
+            geofence_enabled=c.geofence_enabled, geofence_breached=c.geofence_breached)
 
 
 __all__ = ["Vehicle", "VehicleStep", "VehicleSnapshot", "GpsFix", "OriginEstimator", "CONTROLLER_SECTIONS"]

@@ -1,5 +1,6 @@
 """Mission microservice over real UDP loopback, pymavlink as the ground station (and mavwp for WPL files)."""
 
+import dataclasses
 import math
 import os
 from pathlib import Path
@@ -285,20 +286,92 @@ def test_clear_and_empty_upload(vehicle):
     assert ack.type == MissionResult.ACCEPTED and len(service.mission) == 0
 
 
-def test_fence_and_rally_are_empty_not_errors(vehicle):
+FENCE, RALLY = mavlink2.MAV_MISSION_TYPE_FENCE, mavlink2.MAV_MISSION_TYPE_RALLY
+
+
+def _fence_items(half_deg=1e-4, vertex_count=4):
+    lat, lon = HOME
+    square = [(lat - half_deg, lon - half_deg), (lat + half_deg, lon - half_deg), (lat + half_deg, lon + half_deg),
+              (lat - half_deg, lon + half_deg)]
+    return _numbered([*(MissionItem(5001, MavFrame.GLOBAL_INT, float(vertex_count), x_lat=a, y_lon=b, z_alt=0.0)
+                        for a, b in square),
+                      MissionItem(5004, MavFrame.GLOBAL_INT, 3.0, x_lat=lat, y_lon=lon + 5e-5, z_alt=0.0),
+                      MissionItem(5003, MavFrame.GLOBAL_INT, 0.0, x_lat=0.0, y_lon=0.0, z_alt=0.0)])  # MAVSDK's dummy
+
+
+def _rally_items():
+    lat, lon = HOME
+    return _numbered([MissionItem(5100, MavFrame.GLOBAL_RELATIVE_ALT, x_lat=lat + 2e-4, y_lon=lon, z_alt=15.0),
+                      MissionItem(5100, MavFrame.GLOBAL, x_lat=lat, y_lon=lon + 3e-4, z_alt=500.0)])
+
+
+def _typed_msgs(gcs, items, kind):
+    return [item_message(gcs.mav, it, 1, 1, mission_type=kind) for it in items]
+
+
+def _download_typed(gcs, kind):
+    gcs.send(gcs.mav.mission_request_list_encode(1, 1, kind))
+    count = gcs.expect("MISSION_COUNT")
+    assert count is not None and count.mission_type == kind
+    out = []
+    for seq in range(count.count):
+        gcs.send(gcs.mav.mission_request_int_encode(1, 1, seq, kind))
+        msg = gcs.expect("MISSION_ITEM_INT")
+        assert msg is not None and msg.seq == seq and msg.mission_type == kind
+        out.append(item_from_message(msg))
+    return out
+
+
+@pytest.mark.parametrize("kind, items", [(FENCE, _fence_items()), (RALLY, _rally_items())])
+def test_fence_and_rally_upload_download_and_clear(vehicle, kind, items):
     gcs, service = vehicle["gcs"], vehicle["service"]
     _upload_good(vehicle)
-    for kind in (mavlink2.MAV_MISSION_TYPE_FENCE, mavlink2.MAV_MISSION_TYPE_RALLY):
-        gcs.send(gcs.mav.mission_request_list_encode(1, 1, kind))
-        count = gcs.expect("MISSION_COUNT")
-        assert count.count == 0 and count.mission_type == kind
-        ack, _ = upload(gcs, [], mission_type=kind)
-        assert ack.type == MissionResult.ACCEPTED and ack.mission_type == kind
-        ack, _ = upload(gcs, [], count=3, mission_type=kind)
-        assert ack.type == MissionResult.UNSUPPORTED
-        gcs.send(gcs.mav.mission_clear_all_encode(1, 1, kind))
-        assert gcs.expect("MISSION_ACK").type == MissionResult.ACCEPTED
+    ack, requests = upload(gcs, _typed_msgs(gcs, items, kind), mission_type=kind)
+    assert ack.type == MissionResult.ACCEPTED and ack.mission_type == kind
+    assert {r.mission_type for r in requests} == {kind}
+    got = _download_typed(gcs, kind)
+    assert len(got) == len(items) and all(_same(a, b, tol=1e-7) for a, b in zip(got, items))
+    stored = service.executor.fence if kind == FENCE else service.executor.rally
+    assert len(stored) == len(items)
+    if kind == FENCE:
+        assert len(stored.polygons) == 1 and len(stored.circles) == 1  # the radius-0 circle is ignored
     assert len(service.mission) == len(_items())  # the flight plan untouched
+    gcs.send(gcs.mav.mission_clear_all_encode(1, 1, kind))
+    ack = gcs.expect("MISSION_ACK")
+    assert ack.type == MissionResult.ACCEPTED and ack.mission_type == kind
+    assert _download_typed(gcs, kind) == [] and len(service.mission) == len(_items())
+
+
+@pytest.mark.parametrize("kind, good, bad, result", [
+    (FENCE, _fence_items(), _fence_items(vertex_count=5), MissionResult.INVALID_PARAM1),  # says 5, sends 4
+    (FENCE, _fence_items(), [dataclasses.replace(it, x_lat=95.0) for it in _fence_items()],
+     MissionResult.INVALID_PARAM5_X),
+    (RALLY, _rally_items(), [dataclasses.replace(it, command=16) for it in _rally_items()],
+     MissionResult.UNSUPPORTED),
+])
+def test_a_refused_fence_or_rally_upload_keeps_the_old_one(vehicle, kind, good, bad, result):
+    gcs = vehicle["gcs"]
+    assert upload(gcs, _typed_msgs(gcs, good, kind), mission_type=kind)[0].type == MissionResult.ACCEPTED
+    ack, _ = upload(gcs, _typed_msgs(gcs, bad, kind), mission_type=kind)
+    assert ack.type == result and ack.mission_type == kind
+    assert all(_same(a, b, tol=1e-7) for a, b in zip(_download_typed(gcs, kind), good))
+    ack, _ = upload(gcs, _typed_msgs(gcs, bad, kind), mission_type=kind, answer=lambda req, msgs: [])
+    assert ack.type == MissionResult.OPERATION_CANCELLED and ack.mission_type == kind  # an interrupted one too
+    assert len(_download_typed(gcs, kind)) == len(good)
+
+
+def test_clear_all_types_and_unknown_types(vehicle):
+    gcs, service = vehicle["gcs"], vehicle["service"]
+    _upload_good(vehicle)
+    for kind, items in ((FENCE, _fence_items()), (RALLY, _rally_items())):
+        assert upload(gcs, _typed_msgs(gcs, items, kind), mission_type=kind)[0].type == MissionResult.ACCEPTED
+    gcs.send(gcs.mav.mission_count_encode(1, 1, 2, 7))  # no such mission_type
+    ack = gcs.expect("MISSION_ACK")
+    assert ack.type == MissionResult.UNSUPPORTED and ack.mission_type == 7
+    gcs.send(gcs.mav.mission_clear_all_encode(1, 1, mavlink2.MAV_MISSION_TYPE_ALL))
+    assert gcs.expect("MISSION_ACK").type == MissionResult.ACCEPTED
+    ex = service.executor
+    assert (len(ex.mission), len(ex.fence), len(ex.rally)) == (0, 0, 0)
 
 
 def test_set_current_and_progress(vehicle):

@@ -12,10 +12,8 @@ mavsdk_server (gRPC port 50051, fixed): one at a time, in the test's network nam
 process group with a timeout and is killed with it. Between examples a pymavlink listener (no HEARTBEATs of its
 own, so no ground station to lose) watches the vehicle and waits for it on the ground and disarmed.
 
-Examples that depend on work not on this branch are marked xfail with the missing piece named: geofence and
-mission_import strictly (mission_type 1/2, the geofence/rally work: they always fail without it, so they flip
-on merge); firmware_version (the REQUEST_MESSAGE retransmission fix) and goto (DO_REPOSITION accepted while
-taking off) not strictly, since without those fixes they fail only in a race — drop their marks with the fix.
+Examples that depend on work not on this branch are marked xfail with the missing piece named: firmware_version
+(the REQUEST_MESSAGE retransmission fix) and goto (DO_REPOSITION accepted while taking off) not strictly, since without those fixes they fail only in a race — drop their marks with the fix.
 """
 
 from __future__ import annotations
@@ -218,20 +216,40 @@ def test_firmware_version(vehicle):
         assert "flight_sw_major" in out, out
 
 
-@pytest.mark.xfail(strict=True, reason="needs geofence upload (mission_type 1, the geofence/rally work)")
+def geofence_bits(mon) -> tuple[bool, bool, bool]:
+    """SYS_STATUS MAV_SYS_STATUS_GEOFENCE: (present, enabled, healthy)."""
+    st, bit = mon.last["SYS_STATUS"], mavutil.mavlink.MAV_SYS_STATUS_GEOFENCE
+    return (bool(st.onboard_control_sensors_present & bit), bool(st.onboard_control_sensors_enabled & bit),
+            bool(st.onboard_control_sensors_health & bit))
+
+
+def clear_plan(vehicle, mission_type: int) -> None:
+    """The flights after this one fly without the example's fence / rally points."""
+    vehicle["monitor"].conn.mav.mission_clear_all_send(1, 1, mission_type)
+
+
 def test_geofence(vehicle):
-    out = run_example(vehicle, "geofence", 30.0)
-    assert "Geofence uploaded!" in out
+    mon = vehicle["monitor"]
+    assert mon.wait(lambda: geofence_bits(mon) == (True, False, True), 10.0)  # no fence: healthy, not enabled
+    try:
+        out = run_example(vehicle, "geofence", 30.0)
+        assert "Geofence uploaded!" in out
+        assert mon.wait(lambda: geofence_bits(mon) == (True, True, True), 10.0)  # enforced, not breached
+    finally:
+        clear_plan(vehicle, mavutil.mavlink.MAV_MISSION_TYPE_FENCE)
+    assert mon.wait(lambda: geofence_bits(mon) == (True, False, True), 10.0)
 
 
-@pytest.mark.xfail(strict=True, reason="needs rally point upload (mission_type 2, the geofence/rally work)")
 def test_mission_import(vehicle, tmp_path):
     plan = json.loads((REPO / "examples" / "square.plan").read_text())
     plan["rallyPoints"]["points"] = [[HOME[0] + 20.0 / M_PER_DEG, HOME[1], 15.0],
                                      [HOME[0], HOME[1] + 20.0 / (M_PER_DEG * math.cos(math.radians(HOME[0]))), 15.0]]
     (tmp_path / "example-mission.plan").write_text(json.dumps(plan))
-    out = run_example(vehicle, "mission_import", 30.0, cwd=tmp_path)
-    assert "Mission uploaded" in out
+    try:
+        out = run_example(vehicle, "mission_import", 30.0, cwd=tmp_path)
+        assert "Mission uploaded" in out
+    finally:
+        clear_plan(vehicle, mavutil.mavlink.MAV_MISSION_TYPE_RALLY)
 
 
 # ---------------------------------------------------------------------------------------------- flights

@@ -98,13 +98,15 @@ def test_breach_is_raised_once_per_excursion():
     mon = GeofenceMonitor()
     home = np.zeros(3)
 
-    def at(n):
-        return mon.update(p, ORIGIN, [n, 0.0, -5.0], home, 3, 0.0, 0.0)
+    def at(t, n):
+        return mon.update(t, p, ORIGIN, [n, 0.0, -5.0], home, 3, 0.0, 0.0)
 
-    assert at(0.0) is None and at(15.0).text == "Geofence breached: outside the fence, returning"
-    assert at(16.0) is None and at(20.0) is None and mon.breached  # still the same excursion
-    assert at(0.0) is None and not mon.breached
-    assert at(12.0) is not None  # a new excursion
+    assert at(0.0, 0.0) is None and at(1.0, 15.0).text == "Geofence breached: outside the fence, returning"
+    assert at(2.0, 16.0) is None and at(3.0, 20.0) is None and mon.breached  # still the same excursion
+    assert at(4.0, 9.9) is None and not mon.breached
+    assert at(4.5, 10.1) is None and mon.breached  # back across within 1 s: jitter, the same excursion
+    assert at(5.0, 5.0) is None and at(6.0, 5.0) is None  # inside for 1 s: the excursion is over
+    assert at(6.1, 12.0) is not None  # a new one
 
 
 @pytest.mark.parametrize("items, result, index", [

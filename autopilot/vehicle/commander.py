@@ -277,7 +277,7 @@ class Commander:
             self.geofence.reset()
             return None
         fp = self.config.failsafe
-        breach = self.geofence.update(nav.mission.fence, nav.origin, nav.estimate.position_ned_m, nav.home_ned_m,
+        breach = self.geofence.update(nav.t, nav.mission.fence, nav.origin, nav.estimate.position_ned_m, nav.home_ned_m,
                                       fp.geofence_action, fp.geofence_max_hor_dist_m, fp.geofence_max_ver_dist_m)
         if breach is None:
             return None

@@ -210,11 +210,15 @@ class Breach:
 
 class GeofenceMonitor:
     """The breach state of one vehicle: ``update`` each tick in the air returns a :class:`Breach` once per
-    excursion (the first tick outside), None otherwise; back inside re-arms it. The local geometry is rebuilt
-    only when the plan or the origin changes."""
+    excursion (the first tick outside), None otherwise. An excursion ends once the vehicle has been back inside
+    for ``rearm_s`` (so an estimate jittering across the boundary is one excursion, not several). The local
+    geometry is rebuilt only when the plan or the origin changes."""
 
-    def __init__(self) -> None:
-        self.breached = False
+    def __init__(self, rearm_s: float = 1.0) -> None:
+        self.rearm_s = rearm_s
+        self.breached = False  # outside now
+        self._excursion = False  # a breach was raised and the vehicle has not been back inside for rearm_s
+        self._inside_since: float | None = None
         self._key: tuple | None = None
         self._local: LocalFence | None = None
 
@@ -230,21 +234,28 @@ class GeofenceMonitor:
             self._key, self._local = key, LocalFence.place(plan, origin)
         return self._local
 
-    def update(self, plan: FencePlan, origin: GeoOrigin | None, position_ned_m, home_ned_m, action: int,
-               max_hor_dist_m: float, max_ver_dist_m: float) -> Breach | None:
+    def update(self, t_s: float, plan: FencePlan, origin: GeoOrigin | None, position_ned_m, home_ned_m,
+               action: int, max_hor_dist_m: float, max_ver_dist_m: float) -> Breach | None:
         why = fence_violation(self.local(plan, origin), position_ned_m, home_ned_m, max_hor_dist_m, max_ver_dist_m)
         if why is None:
             self.breached = False
-            return None
-        if self.breached:
+            if self._inside_since is None:
+                self._inside_since = t_s
+            if self._excursion and t_s - self._inside_since >= self.rearm_s:
+                self._excursion = False
             return None
         self.breached = True
+        self._inside_since = None
+        if self._excursion:
+            return None
+        self._excursion = True
         severity_word = "Geofence breached" if action else "Geofence breached (no action)"
         return Breach(action, f"{severity_word}: {why}{_VERBS.get(action, '')}"[:50])
 
     def reset(self) -> None:
         """On the ground (landed or disarmed): the next excursion in the air is a new one."""
-        self.breached = False
+        self.breached = self._excursion = False
+        self._inside_since = None
 
 
 __all__ = ["FenceCmd", "FencePolygon", "FenceCircle", "FencePlan", "LocalFence", "GeofenceMonitor", "Breach",

@@ -25,6 +25,7 @@ from mavharness import GroundLink
 from test_mavsdk_examples import HOME, M_PER_DEG, Monitor
 
 MONITOR_PORT = 25192
+SPEED = 2.0  # the plant paced at twice the wall clock (nothing here waits in wall time but the timeouts)
 GCS_LINE = re.compile(r"autopilot: GCS link: listening on [\d.]+:(\d+)")
 RTL_MODE = 0x05040000  # PX4 AUTO.RTL custom_mode
 FENCE, RALLY = M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY
@@ -38,7 +39,7 @@ def north(m: float) -> float:
 def vehicle(tmp_path_factory):
     out = tmp_path_factory.mktemp("geofence")
     flight = TwoProcessFlight(
-        out, scenario="none", duration_s=3600.0, paced=True, gcs=True,
+        out, scenario="none", duration_s=3600.0, paced=True, speed_factor=SPEED, gcs=True,
         plant_overrides={"wind": {"intensity": "none"}},
         autopilot_overrides={"gcs": {"listen_port": 0, "outputs": [f"127.0.0.1:{MONITOR_PORT}"], "param_file": ""},
                              "commander": {"disarm_preflight_s": 0.0}})

@@ -27,13 +27,17 @@ COMPONENT_ID = 1  #: the autopilot's compid (MAVSDK and QGC treat only compid 1 
 
 #: AUTOPILOT_VERSION.capabilities for what these services implement. Parameters use the bytewise
 #: encoding (INT32 bits carried in the float field), as PX4 and MAVSDK's non-ArduPilot path expect.
-#: No MISSION_FENCE / MISSION_RALLY: QGroundControl then does not ask for fence or rally plans.
+#: MISSION_FENCE / MISSION_RALLY: the mission service stores geofence and rally plans (QGroundControl then
+#: downloads them on connect and offers its GeoFence and Rally editors).
 PROTOCOL_CAPABILITIES = (mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                         | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                         # (fence helper; px4a's capability table takes these two when both merge)
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
 
 
 class Service(Protocol):

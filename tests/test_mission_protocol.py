@@ -360,6 +360,35 @@ def test_a_refused_fence_or_rally_upload_keeps_the_old_one(vehicle, kind, good, 
     assert len(_download_typed(gcs, kind)) == len(good)
 
 
+def test_an_item_of_another_type_mid_transfer_is_refused_and_the_transfer_goes_on(vehicle):
+    gcs, service = vehicle["gcs"], vehicle["service"]
+    items = _rally_items()
+    rally_msgs = _typed_msgs(gcs, items, RALLY)
+    stray = _typed_msgs(gcs, _fence_items(), FENCE)[0]
+    sent_stray = []
+
+    def with_stray(req, msgs):
+        if req.seq == 1 and not sent_stray:  # a fence item (seq 0) arrives in the middle of the rally upload
+            sent_stray.append(stray)
+            return [stray, msgs[1]]
+        return [msgs[req.seq]]
+
+    gcs.send(gcs.mav.mission_count_encode(1, 1, len(rally_msgs), RALLY))
+    acks = []
+    while True:
+        msg = gcs.expect(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout_s=2.0)
+        assert msg is not None
+        if msg.get_type() == "MISSION_ACK":
+            acks.append(msg)
+            if msg.mission_type == RALLY:
+                break
+            continue
+        for reply in with_stray(msg, rally_msgs):
+            gcs.send(reply)
+    assert [(a.mission_type, a.type) for a in acks] == [(FENCE, MissionResult.INVALID), (RALLY, MissionResult.ACCEPTED)]
+    assert len(service.executor.rally) == len(items) and len(service.executor.fence) == 0
+
+
 def test_clear_all_types_and_unknown_types(vehicle):
     gcs, service = vehicle["gcs"], vehicle["service"]
     _upload_good(vehicle)

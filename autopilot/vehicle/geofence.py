@@ -219,7 +219,7 @@ class GeofenceMonitor:
         self.breached = False  # outside now
         self._excursion = False  # a breach was raised and the vehicle has not been back inside for rearm_s
         self._inside_since: float | None = None
-        self._key: tuple | None = None
+        self._placed: tuple[FencePlan, GeoOrigin] | None = None  # what _local was built from (held: no id reuse)
         self._local: LocalFence | None = None
 
     def active(self, plan: FencePlan, max_hor_dist_m: float, max_ver_dist_m: float) -> bool:
@@ -229,9 +229,9 @@ class GeofenceMonitor:
     def local(self, plan: FencePlan, origin: GeoOrigin | None) -> LocalFence | None:
         if not plan.has_areas or origin is None:
             return None
-        key = (id(plan), origin)
-        if key != self._key:
-            self._key, self._local = key, LocalFence.place(plan, origin)
+        placed = self._placed
+        if placed is None or placed[0] is not plan or placed[1] != origin:
+            self._placed, self._local = (plan, origin), LocalFence.place(plan, origin)
         return self._local
 
     def update(self, t_s: float, plan: FencePlan, origin: GeoOrigin | None, position_ned_m, home_ned_m,
@@ -249,8 +249,7 @@ class GeofenceMonitor:
         if self._excursion:
             return None
         self._excursion = True
-        severity_word = "Geofence breached" if action else "Geofence breached (no action)"
-        return Breach(action, f"{severity_word}: {why}{_VERBS.get(action, '')}"[:50])
+        return Breach(action, f"Geofence breached: {why}{_VERBS.get(action, '')}"[:50])
 
     def reset(self) -> None:
         """On the ground (landed or disarmed): the next excursion in the air is a new one."""

@@ -312,7 +312,8 @@ class FailsafeParams:
     offboard_loss_action: int = 1  # COM_OBL_RC_ACT (here in NAV_DLL_ACT numbering): 0 none, 1 hold, 2 return, 3 land
     manual_loss_timeout_s: float = 0.5  # no MANUAL_CONTROL this long: sticks lost, COM_RC_LOSS_T
     manual_loss_action: int = 2  # NAV_RCL_ACT (in Position mode): 0 none, 1 hold, 2 return, 3 land
-    geofence_action: int = 2  # GF_ACTION (PX4's values): 0 none, 1 warning, 2 hold, 3 return, 4 terminate (here: land), 5 land
+    geofence_action: int = 2  # GF_ACTION (PX4's values): 0 none, 1 warning, 2 hold, 3 return, 4 terminate
+    # (flown as land), 5 land
     geofence_max_hor_dist_m: float = 0.0  # GF_MAX_HOR_DIST: farthest horizontal distance from home [m], 0 off
     geofence_max_ver_dist_m: float = 0.0  # GF_MAX_VER_DIST: highest height above home [m], 0 off
 

@@ -13,7 +13,9 @@ process group with a timeout and is killed with it. Between examples a pymavlink
 own, so no ground station to lose) watches the vehicle and waits for it on the ground and disarmed.
 
 Examples that depend on work not on this branch are marked xfail with the missing piece named: firmware_version
-(the REQUEST_MESSAGE retransmission fix) and goto (DO_REPOSITION accepted while taking off) not strictly, since without those fixes they fail only in a race — drop their marks with the fix.
+(the REQUEST_MESSAGE retransmission fix) and goto (DO_REPOSITION accepted while taking off) not strictly, since
+without those fixes they fail only in a race — drop their marks with the fix. geofence and mission_import leave
+a fence and rally points on the vehicle: their tests clear them for the flights that follow.
 """
 
 from __future__ import annotations

@@ -284,7 +284,7 @@ class CommanderParams:
                        "rtl_return_alt_m", "land_vz_max_mps", "land_vxy_max_mps", "land_thrust_ratio",
                        "land_detect_s", "land_alt_max_m", "takeoff_detect_alt_m")
         check_positive(self, "disarm_land_s", "disarm_preflight_s", "rtl_min_dist_m", allow_zero=True)
-        check(0 <= self.rtl_cone_angle_deg <= 89, "rtl_cone_angle_deg", "must be in [0, 89]",
+        check(0 <= self.rtl_cone_angle_deg <= 90, "rtl_cone_angle_deg", "must be in [0, 90]",
               self.rtl_cone_angle_deg)
         check(self.land_thrust_ratio < 1.0, "land_thrust_ratio", "must be < 1", self.land_thrust_ratio)
 

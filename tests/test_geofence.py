@@ -232,3 +232,15 @@ def test_return_near_home_does_not_climb_to_the_return_altitude(offset_m, top_m)
     highest = -min(pos[2] for _, _, pos in f.log[start:])
     assert highest == pytest.approx(top_m, abs=0.15)
     assert not f.cmd.armed and np.hypot(*f.vehicle.p[:2]) < max(offset_m, 0.0) + 0.2
+
+
+@pytest.mark.parametrize("section, field, value", [("failsafe", "geofence_action", 6),
+                                                   ("failsafe", "geofence_max_hor_dist_m", -1.0),
+                                                   ("commander", "rtl_cone_angle_deg", 91),
+                                                   ("commander", "rtl_min_dist_m", -0.5)])
+def test_bad_geofence_and_return_settings_name_their_field(section, field, value):
+    from autopilot.config import load_config
+
+    with pytest.raises(Exception) as err:
+        load_config(overrides={section: {field: value}})
+    assert field in str(err.value)

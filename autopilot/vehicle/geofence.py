@@ -183,9 +183,9 @@ def fence_violation(fence: LocalFence | None, position_ned_m, home_ned_m, max_ho
                     max_ver_dist_m: float) -> str | None:
     """Why ``position_ned_m`` is outside the fence (a few words for STATUSTEXT), or None when inside.
     ``max_*_dist_m`` 0: that limit is off (GF_MAX_HOR_DIST / GF_MAX_VER_DIST, from home)."""
-    n, e, d = (float(v) for v in position_ned_m)
-    if home_ned_m is not None:
-        hn, he, hd = (float(v) for v in home_ned_m)
+    n, e, d = float(position_ned_m[0]), float(position_ned_m[1]), float(position_ned_m[2])
+    if home_ned_m is not None and (max_hor_dist_m > 0.0 or max_ver_dist_m > 0.0):
+        hn, he, hd = float(home_ned_m[0]), float(home_ned_m[1]), float(home_ned_m[2])
         if max_hor_dist_m > 0.0 and math.hypot(n - hn, e - he) > max_hor_dist_m:
             return "max distance"
         if max_ver_dist_m > 0.0 and hd - d > max_ver_dist_m:
@@ -219,7 +219,7 @@ class GeofenceMonitor:
         self.breached = False  # outside now
         self._excursion = False  # a breach was raised and the vehicle has not been back inside for rearm_s
         self._inside_since: float | None = None
-        self._placed: tuple[FencePlan, GeoOrigin] | None = None  # what _local was built from (held: no id reuse)
+        self._placed: tuple[FencePlan, GeoOrigin] | None = None  # what _local was built from (held, by identity)
         self._local: LocalFence | None = None
 
     def active(self, plan: FencePlan, max_hor_dist_m: float, max_ver_dist_m: float) -> bool:
@@ -230,7 +230,7 @@ class GeofenceMonitor:
         if not plan.has_areas or origin is None:
             return None
         placed = self._placed
-        if placed is None or placed[0] is not plan or placed[1] != origin:
+        if placed is None or placed[0] is not plan or placed[1] is not origin:
             self._placed, self._local = (plan, origin), LocalFence.place(plan, origin)
         return self._local
 

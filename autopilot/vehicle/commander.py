@@ -7,8 +7,8 @@ PX4's navigator): the commander activates it, runs it once per tick and follows 
 The MAVLink services call the command methods (``arm``, ``takeoff``, ``request_mode``, …) between ticks; each
 returns a MAV_RESULT and acts at the time of the last tick. docs/commander.md describes the modes and failsafes.
 
-One tick: learn the hover thrust → landed detection → failsafes (may switch mode or disarm) → touchdown (the
-mode decides) → a pending scripted scenario arms → the active mode runs → auto-disarm → the Setpoint.
+One tick: learn the hover thrust → landed detection → failsafes and the geofence (may switch mode or disarm) →
+touchdown (the mode decides) → a pending scripted scenario arms → the active mode runs → auto-disarm → the Setpoint.
 """
 
 from __future__ import annotations

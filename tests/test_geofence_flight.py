@@ -41,7 +41,8 @@ def vehicle(tmp_path_factory):
     flight = TwoProcessFlight(
         out, scenario="none", duration_s=3600.0, paced=True, speed_factor=SPEED, gcs=True,
         plant_overrides={"wind": {"intensity": "none"}},
-        autopilot_overrides={"gcs": {"listen_port": 0, "outputs": [f"127.0.0.1:{MONITOR_PORT}"], "param_file": ""},
+        autopilot_overrides={"gcs": {"listen_port": 0, "outputs": [f"127.0.0.1:{MONITOR_PORT}"], "param_file": "",
+                                     "rates": {"sys_status_hz": 10.0}},  # (the breach lasts ~2 s of wall time)
                              "commander": {"disarm_preflight_s": 0.0}})
     monitor = Monitor(MONITOR_PORT)
     flight.start()

@@ -8,7 +8,9 @@ exact fields QGC's PX4 plugin uses (cited per step). The tests run in file order
 
 connect (AUTOPILOT_VERSION, PROTOCOL_VERSION, component metadata refused, every parameter, mission / fence / rally
 download) → mode change by SET_MODE → Takeoff (NAV_TAKEOFF disarmed, then arm) → Pause → Go to location → Orbit →
-Land → Start Mission (upload, Mission mode by SET_MODE, then arm) → RTL by SET_MODE.
+Land → Start Mission (upload, Mission mode by SET_MODE, then arm) → RTL by SET_MODE. Last, on the same vehicle,
+MAVProxy (a real ``mavproxy.py`` driven through stdin, docs/px4-interface.md §12.2) loads a QGC WPL 110 file with
+``wp load``: its line 0 (home) must not be flown.
 
 Fence and rally (mission_type 1/2) are downloaded the way QGC does once the vehicle declares MISSION_FENCE /
 MISSION_RALLY (with AUTOPILOT_VERSION): until the geofence work lands they are not declared and the check only asks
@@ -18,9 +20,13 @@ for an orderly empty answer; with the bits it asks for the full transfer (it tig
 from __future__ import annotations
 
 import math
+import os
 import struct
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
@@ -37,6 +43,7 @@ pytestmark = pytest.mark.skipif(not hasattr(GcsParams, "profile"),
                                 reason="needs gcs.profile px4 (MAV_AUTOPILOT_PX4, SET_MODE: the px4a branch)")
 
 QGC_PORT = 25230  # where the autopilot sends its stream; QGC listens (udpin) there (test ports 25000-25999)
+MAVPROXY_PORT = 25231  # a second output, where MAVProxy listens
 HOME = (47.397742, 8.545594, 488.0)  # the plant's default home
 M_PER_DEG = 6371000.0 * math.pi / 180.0
 ACK_TIMEOUT_S = 1.2  # QGC's MavCommandQueue ACK timeout
@@ -220,9 +227,11 @@ def qgc(tmp_path_factory):
     flight = TwoProcessFlight(
         out, scenario="none", duration_s=3600.0, paced=True, speed_factor=1.0, gcs=True,
         plant_overrides={"wind": {"intensity": "none"}},
-        autopilot_overrides={"gcs": {"listen_port": 0, "outputs": [f"127.0.0.1:{QGC_PORT}"]},
+        autopilot_overrides={"gcs": {"listen_port": 0,
+                                     "outputs": [f"127.0.0.1:{QGC_PORT}", f"127.0.0.1:{MAVPROXY_PORT}"]},
                              "commander": {"rtl_return_alt_m": 6.0, "disarm_land_s": 1.0}})
     client = Qgc(QGC_PORT)
+    client.out = out
     flight.start()
     try:
         assert client.wait(lambda: "GLOBAL_POSITION_INT" in client.last and "HOME_POSITION" in client.last, 30.0)
@@ -430,3 +439,85 @@ def test_start_mission_then_rtl(qgc):
     on_the_ground(qgc, 60.0)
     assert qgc.distance_m(home_lat, home_lon) < 1.5 and qgc.lowest_m > -0.3
     assert not any("Failsafe" in t for t in qgc.texts), qgc.texts
+
+
+class MavProxy:
+    """``mavproxy.py`` headless, its commands written to stdin, its stdout collected (own process group)."""
+
+    def __init__(self, port: int, state_dir: Path):
+        exe = Path(sys.executable).with_name("mavproxy.py")
+        self.lines: list[str] = []
+        self.proc = subprocess.Popen([sys.executable, str(exe), f"--master=udpin:127.0.0.1:{port}",
+                                      f"--state-basedir={state_dir}", "--source-system=254"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, cwd=state_dir, start_new_session=True,
+                                     env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip())
+
+    def send(self, line: str) -> None:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def wait_for(self, text: str, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if any(text in line for line in self.lines):
+                return True
+            time.sleep(0.1)
+        return False
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            try:
+                self.send("exit")
+                self.proc.wait(timeout=3.0)
+            except (OSError, subprocess.TimeoutExpired):
+                os.killpg(self.proc.pid, 9)
+                self.proc.wait(timeout=5.0)
+
+
+def test_mavproxy_wp_load_does_not_fly_the_files_home_line(qgc):
+    """MAVProxy's ``wp load`` uploads a QGC WPL 110 file as it is, line 0 (home: frame GLOBAL, current 1, the
+    ground's AMSL) included. That item is the planned home: the mission starts at item 1 — no descent to the
+    ground at home after the climb (issue 10 §4)."""
+    on_the_ground(qgc)
+    home = qgc.expect_stream("HOME_POSITION", 5.0)
+    lat0, lon0, alt0 = home.latitude * 1e-7, home.longitude * 1e-7, home.altitude * 1e-3
+    north = offset(lat0, lon0, 8.0, 0.0)
+    rows = [(0, 1, 0, 16, 0, 0, 0, 0, lat0, lon0, alt0),
+            (1, 0, 3, 22, 0, 0, 0, 0, lat0, lon0, 4.0),
+            (2, 0, 3, 16, 0, 0, 0, 0, *north, 4.0),
+            (3, 0, 3, 21, 0, 0, 0, 0, *north, 0.0)]
+    wpl = qgc.out / "mission.waypoints"
+    wpl.write_text("QGC WPL 110\n" + "".join(
+        "\t".join([str(seq), str(cur), str(frame), str(cmd), *(f"{p:.6f}" for p in ps[:4]), f"{ps[4]:.8f}",
+                   f"{ps[5]:.8f}", f"{ps[6]:.6f}", "1"]) + "\n" for seq, cur, frame, cmd, *ps in rows))
+    state = qgc.out / "mavproxy"
+    state.mkdir(exist_ok=True)
+    mavproxy = MavProxy(MAVPROXY_PORT, state)
+    try:
+        assert mavproxy.wait_for("Detected vehicle", 20.0) or mavproxy.wait_for("online system", 1.0), \
+            mavproxy.lines[-10:]
+        since = qgc.mark()
+        mavproxy.send(f"wp load {wpl}")
+        assert mavproxy.wait_for("Sent all 4 waypoints", 20.0) or mavproxy.wait_for("Loaded 4", 1.0), \
+            mavproxy.lines[-10:]
+        assert qgc.wait(lambda: qgc.last["MISSION_CURRENT"].total == 4, 5.0)
+    finally:
+        mavproxy.close()
+    ack = qgc.command_long(M.MAV_CMD_MISSION_START, 0, 0)  # (pymavlink's set_mode_auto: PX4 arms and starts)
+    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, qgc.texts[-4:]
+    assert qgc.wait(lambda: qgc.armed, 2.0) or qgc.arm()
+    assert qgc.wait(lambda: qgc.position()[3] > 3.5, 20.0), qgc.texts[-4:]
+    qgc.lowest_m = math.inf  # from here on it must stay up until the landing at the last item
+    assert qgc.wait(lambda: qgc.distance_m(*north) < 1.5, 30.0)
+    assert qgc.lowest_m > 3.0  # never back down to the ground at home (the file's line 0)
+    on_the_ground(qgc, 40.0)
+    reached = sorted({m.seq for m in qgc.inbox[since:] if m.get_type() == "MISSION_ITEM_REACHED"})
+    assert reached == [1, 2, 3], reached
+    assert qgc.distance_m(*north) < 1.5

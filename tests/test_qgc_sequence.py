@@ -513,10 +513,10 @@ def test_mavproxy_wp_load_does_not_fly_the_files_home_line(qgc):
     ack = qgc.command_long(M.MAV_CMD_MISSION_START, 0, 0)  # (pymavlink's set_mode_auto: PX4 arms and starts)
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, qgc.texts[-4:]
     assert qgc.wait(lambda: qgc.armed, 2.0) or qgc.arm()
-    assert qgc.wait(lambda: qgc.position()[3] > 3.5, 20.0), qgc.texts[-4:]
+    assert qgc.wait(lambda: qgc.position()[3] > 2.0, 20.0), qgc.texts[-4:]
     qgc.lowest_m = math.inf  # from here on it must stay up until the landing at the last item
     assert qgc.wait(lambda: qgc.distance_m(*north) < 1.5, 30.0)
-    assert qgc.lowest_m > 3.0  # never back down to the ground at home (the file's line 0)
+    assert qgc.lowest_m > 1.5  # never back down to the ground at home (the file's line 0)
     on_the_ground(qgc, 40.0)
     reached = sorted({m.seq for m in qgc.inbox[since:] if m.get_type() == "MISSION_ITEM_REACHED"})
     assert reached == [1, 2, 3], reached

@@ -413,8 +413,8 @@ def test_start_mission_then_rtl(qgc):
     """QGC's Start Mission (PX4 plugin startMission): upload, SET_MODE Mission, then arm; the mission is flown
     from item 0. Then QGC's RTL (guidedModeRTL): SET_MODE AUTO.RTL, home and land."""
     items = [(M.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, NAN, *HOME[:2], 4.0),
-             (M.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, NAN, *offset(HOME[0], HOME[1], 0.0, 8.0), 4.0),
-             (M.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, NAN, *offset(HOME[0], HOME[1], 6.0, 8.0), 4.0)]
+             (M.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, NAN, *offset(HOME[0], HOME[1], 0.0, 6.0), 4.0),
+             (M.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, NAN, *offset(HOME[0], HOME[1], 4.0, 6.0), 4.0)]
     since = qgc.mark()
     qgc.send("mission_count_send", 1, 1, len(items), M.MAV_MISSION_TYPE_MISSION)
     for seq, (cmd, p1, p2, p4, lat, lon, alt) in enumerate(items):
@@ -433,7 +433,7 @@ def test_start_mission_then_rtl(qgc):
     for seq in range(len(items)):
         assert qgc.expect("MISSION_ITEM_REACHED", 40.0, lambda m, s=seq: m.seq == s, since) is not None, \
             (seq, qgc.texts[-6:])
-    last = offset(HOME[0], HOME[1], 6.0, 8.0)
+    last = offset(HOME[0], HOME[1], 4.0, 6.0)
     assert qgc.distance_m(*last) < 1.5 and abs(qgc.position()[3] - 4.0) < 0.5
     assert qgc.set_mode(RTL), qgc.texts[-4:]
     on_the_ground(qgc, 60.0)
@@ -488,7 +488,7 @@ def test_mavproxy_wp_load_does_not_fly_the_files_home_line(qgc):
     on_the_ground(qgc)
     home = qgc.expect_stream("HOME_POSITION", 5.0)
     lat0, lon0, alt0 = home.latitude * 1e-7, home.longitude * 1e-7, home.altitude * 1e-3
-    north = offset(lat0, lon0, 8.0, 0.0)
+    north = offset(lat0, lon0, 6.0, 0.0)
     rows = [(0, 1, 0, 16, 0, 0, 0, 0, lat0, lon0, alt0),
             (1, 0, 3, 22, 0, 0, 0, 0, lat0, lon0, 4.0),
             (2, 0, 3, 16, 0, 0, 0, 0, *north, 4.0),

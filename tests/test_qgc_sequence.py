@@ -388,16 +388,18 @@ def test_orbit(qgc):
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, qgc.texts[-4:]
     assert qgc.wait(lambda: qgc.custom_mode == ORBIT, 1.0)
     assert qgc.wait(lambda: abs(qgc.distance_m(*centre) - 5.0) < 0.5, 20.0)
-    radii, bearings = [], []
-    t_end = time.monotonic() + 8.0
-    while time.monotonic() < t_end:
+    # a positive radius orbits clockwise (the bearing from the centre increases): a quarter turn, on the circle
+    radii, turned, last = [], 0.0, None
+    deadline = time.monotonic() + 60.0
+    while turned < math.pi / 2 and time.monotonic() < deadline and qgc.custom_mode == ORBIT:
         lat, lon, _, _ = qgc.position()
         radii.append(qgc.distance_m(*centre))
-        bearings.append(math.atan2((lon - centre[1]) * math.cos(math.radians(lat)), lat - centre[0]))
+        bearing = math.atan2((lon - centre[1]) * math.cos(math.radians(lat)), lat - centre[0])
+        turned += math.remainder(bearing - last, 2 * math.pi) if last is not None else 0.0
+        last = bearing
         time.sleep(0.2)
+    assert turned >= math.pi / 2, turned
     assert max(abs(r - 5.0) for r in radii) < 0.6, (min(radii), max(radii))
-    turned = sum(math.remainder(b - a, 2 * math.pi) for a, b in zip(bearings, bearings[1:]))
-    assert turned > 0.5  # a positive radius orbits clockwise (bearing increasing), and it moves
     assert qgc.custom_mode == ORBIT
 
 
@@ -412,9 +414,11 @@ def test_land(qgc):
 def test_start_mission_then_rtl(qgc):
     """QGC's Start Mission (PX4 plugin startMission): upload, SET_MODE Mission, then arm; the mission is flown
     from item 0. Then QGC's RTL (guidedModeRTL): SET_MODE AUTO.RTL, home and land."""
-    items = [(M.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, NAN, *HOME[:2], 4.0),
-             (M.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, NAN, *offset(HOME[0], HOME[1], 0.0, 6.0), 4.0),
-             (M.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, NAN, *offset(HOME[0], HOME[1], 4.0, 6.0), 4.0)]
+    here = qgc.position()[:2]  # (where the Land left it)
+    last = offset(*here, 4.0, 5.0)
+    items = [(M.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, NAN, *here, 4.0),
+             (M.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, NAN, *offset(*here, 0.0, 5.0), 4.0),
+             (M.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, NAN, *last, 4.0)]
     since = qgc.mark()
     qgc.send("mission_count_send", 1, 1, len(items), M.MAV_MISSION_TYPE_MISSION)
     for seq, (cmd, p1, p2, p4, lat, lon, alt) in enumerate(items):
@@ -433,7 +437,6 @@ def test_start_mission_then_rtl(qgc):
     for seq in range(len(items)):
         assert qgc.expect("MISSION_ITEM_REACHED", 40.0, lambda m, s=seq: m.seq == s, since) is not None, \
             (seq, qgc.texts[-6:])
-    last = offset(HOME[0], HOME[1], 4.0, 6.0)
     assert qgc.distance_m(*last) < 1.5 and abs(qgc.position()[3] - 4.0) < 0.5
     assert qgc.set_mode(RTL), qgc.texts[-4:]
     on_the_ground(qgc, 60.0)

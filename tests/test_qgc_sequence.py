@@ -358,7 +358,8 @@ def test_pause_holds_where_the_vehicle_is(qgc):
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     paused_at = qgc.position()[3]
     assert qgc.wait(lambda: qgc.custom_mode == HOLD, 1.0)
-    time.sleep(4.0)
+    assert qgc.wait(lambda: abs(qgc.last["GLOBAL_POSITION_INT"].vz) < 5, 20.0)  # (cm/s) braked to rest
+    time.sleep(0.5)
     held = qgc.position()[3]
     assert paused_at - 0.5 < held < min(paused_at + 2.0, 5.5), (paused_at, held)  # stopped short of 6 m
     time.sleep(1.0)

@@ -557,14 +557,14 @@ class Commander:
             self.task.jump_to(self.nav, self.nav.mission.current)
         return ACCEPTED
 
-    def _point(self, what: str, lat_deg: float, lon_deg: float, alt_amsl_m: float, relative_alt: bool = False,
-               base=None) -> np.ndarray | None:
-        """(lat, lon, alt AMSL — or above home if ``relative_alt``) in the local frame; NaN parts from ``base``
-        (the estimate by default). None (announced: "<what> denied: …") when it cannot be flown: a position
-        without an origin or out of range, farther than 20 km from home, an altitude not finite, below home or
-        more than 10 km above it."""
+    def _point(self, what: str, lat_deg: float, lon_deg: float, alt_amsl_m: float,
+               relative_alt: bool = False) -> np.ndarray | None:
+        """(lat, lon, alt AMSL — or above home if ``relative_alt``) in the local frame; NaN parts from the
+        estimate. None (announced: "<what> denied: …") when it cannot be flown: a position without an origin or
+        out of range, farther than 20 km from home, an altitude not finite, below home or more than 10 km above
+        it."""
         nav = self.nav
-        target = np.array(nav.estimate.position_ned_m if base is None else base, dtype=float)
+        target = np.array(nav.estimate.position_ned_m, dtype=float)
         home = nav.home_ned_m
         why = None
         if not (math.isnan(lat_deg) and math.isnan(lon_deg)):

@@ -38,8 +38,11 @@ sysdeps:
 images: $(STAMP) sysdeps  ## the Docker images without a registry: Debian base + wheels from the host (docs/docker.md)
 	PIP="$(BIN)/python -m pip" sh docker/build-images.sh
 
+# two pytest-xdist workers, one test file each at a time, each in its own network namespace (tests/conftest.py);
+# that needs root: elsewhere the suite runs serially (its tests share fixed ports)
+TEST_WORKERS ?= $(shell [ "$$(id -u)" = 0 ] && echo 2 || echo 0)
 test: $(STAMP) $(MAVSDK3) sysdeps  ## the test suite
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 AGAINST ?= HEAD~1
 bench: $(STAMP)  ## benchmarks that print figures (not part of the test suite), then this tree against AGAINST

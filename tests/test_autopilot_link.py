@@ -253,7 +253,9 @@ def test_disarmed_replies_zeros(start, plant):
 def test_non_finite_or_missing_measurements_are_never_flown(start, plant):
     """Rejected samples hold the last command up to failsafe.sensor_timeout_s; then the sensor failsafe acts, as
     on every path (docs/commander.md): on the ground it disarms (in the air it would descend open loop)."""
-    ap = start(env={"AUTOPILOT_FAILSAFE__SENSOR_TIMEOUT_S": "0.05"})  # 5 ticks
+    # 30 ticks: long enough that a loaded machine's pause between two ticks (the wall-clock side of the same
+    # timeout, VehicleCore.poll) does not trip it first
+    ap = start(env={"AUTOPILOT_FAILSAFE__SENSOR_TIMEOUT_S": "0.3"})
     replies = _hover_like_flight(plant, 20)
     last = replies[-1].controls
     t = 20 * PERIOD_US
@@ -268,10 +270,10 @@ def test_non_finite_or_missing_measurements_are_never_flown(start, plant):
         assert all(math.isfinite(c) for c in r.controls)
         held.append(r)
         t += PERIOD_US
-    # within the 0.05 s timeout: the last good command, armed
+    # within the 0.3 s timeout: the last good command, armed
     assert all(r.controls == last and r.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED for r in held)
     # beyond it: the sensor failsafe, on the ground: disarmed, motors stopped
-    for _ in range(3):
+    for _ in range(30):
         r = plant.tick(t, euler=(0.0, NAN, 0.0))
         t += PERIOD_US
     assert r.controls == [0.0] * 16 and not r.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
@@ -280,12 +282,12 @@ def test_non_finite_or_missing_measurements_are_never_flown(start, plant):
     assert not r.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and r.controls == [0.0] * 16
     summary = ap.stop()
     rejected = summary["link"]["rejected"]
-    assert rejected["non_finite"] == 3 + 3 and rejected["missing_odometry"] == 1 and rejected["missing_attitude"] == 1
+    assert rejected["non_finite"] == 3 + 30 and rejected["missing_odometry"] == 1 and rejected["missing_attitude"] == 1
     assert summary["motor_stops"] == 1
     out = ap.output()
     assert "non-finite measurement rejected" in out and "Failsafe: sensor data lost, disarming" in out
     log = read_csv(ap.log_dir / "autopilot.csv")
-    assert np.sum(log["valid"] == 0) == 8 and np.all(np.isnan(log["meas_x_m"][log["valid"] == 0]))
+    assert np.sum(log["valid"] == 0) == 35 and np.all(np.isnan(log["meas_x_m"][log["valid"] == 0]))
 
 
 def test_repeated_sensor_gets_the_same_reply_without_a_second_step(start, plant):

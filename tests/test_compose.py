@@ -419,7 +419,7 @@ def port_in_use(kind: int, port: int) -> bool:
 
 
 @pytest.fixture(scope="module")
-def stack(request):
+def stack(request, host_network):
     """The images built offline (cached), the stack up and healthy; torn down (volume too) at the end."""
     tool = compose_tool()
     assert tool is not None, "a Docker engine answers but no compose tool is installed: run `make sysdeps`"

@@ -1,8 +1,10 @@
 """Issue 2 acceptance: the paper's 60 s flight in-process reproduces Table 1 (seeds 0-9)."""
 
 import json
+import multiprocessing
 import subprocess
 import sys
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
@@ -21,13 +23,17 @@ def _fly(controller: str, seed: int, duration_s: float = 60.0):
                          duration_s=duration_s)
 
 
+def _position_rmse(controller: str, seed: int) -> list[float]:
+    return [flight_metrics(_fly(controller, seed).record)["position"][a]["rmse"] for a in "xyz"]
+
+
 @pytest.fixture(scope="module")
 def table():
-    out = {}
-    for controller in ("fxteso-asmc", "asmc-nodc"):
-        rmse = [[flight_metrics(_fly(controller, s).record)["position"][a]["rmse"] for a in "xyz"] for s in SEEDS]
-        out[controller] = np.mean(rmse, axis=0)
-    return out
+    """Mean position RMSE (m) per axis over the seeds, per controller: 20 full flights on two processes."""
+    controllers = ("fxteso-asmc", "asmc-nodc")
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {c: [pool.submit(_position_rmse, c, s) for s in SEEDS] for c in controllers}
+        return {c: np.mean([f.result() for f in futures[c]], axis=0) for c in controllers}
 
 
 def test_fxteso_asmc_matches_table1(table):

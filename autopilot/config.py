@@ -120,6 +120,14 @@ class VehicleModel:
                        "drag_coeff", "drag_area_m2", "air_density_kgm3")
         check_positive(self, "thrust_min_n", allow_zero=True)
         check(self.thrust_min_n < self.thrust_max_n, "thrust_max_n", "must exceed thrust_min_n", self.thrust_max_n)
+        weight = self.mass_kg * self.gravity_mps2  # flyable: hover within the thrust limits, rotors lift it
+        check(self.thrust_max_n > weight, "thrust_max_n",
+              f"must exceed the nominal weight mass_kg*gravity_mps2 = {weight:.4g} N (no hover)", self.thrust_max_n)
+        check(self.thrust_min_n < weight, "thrust_min_n",
+              f"must be below the nominal weight mass_kg*gravity_mps2 = {weight:.4g} N (no descent)",
+              self.thrust_min_n)
+        check(4.0 * self.thrust_coeff * self.omega_max_rad_s ** 2 > weight, "thrust_coeff",
+              f"4 rotors at omega_max_rad_s must lift the nominal weight {weight:.4g} N", self.thrust_coeff)
         check(self.max_tilt_rad < math.pi / 2, "max_tilt_rad", "must be < pi/2", self.max_tilt_rad)
 
 
@@ -275,6 +283,7 @@ class CommanderParams:
     land_detect_s: float = 1.0  # ... all of it for this long, LNDMC_TRIG_TIME
     land_alt_max_m: float = 2.0  # never "landed" higher than this above home, LNDMC_ALT_MAX
     takeoff_detect_alt_m: float = 0.3  # in air once this far above the ground it stood on
+    critical_params_armed: bool = False  # COM_PARAM_ARMED: flight-critical parameters settable while armed
 
     def validate(self) -> None:
         check_positive(self, "takeoff_alt_m", "takeoff_speed_mps", "land_speed_mps", "land_slow_alt_m",

@@ -554,6 +554,9 @@ def test_saved_parameters_are_reloaded_at_start(tmp_path):
             time.sleep(0.05)
             for msg, peer in app.gcs.link.receive():
                 app.gcs_router.dispatch(msg, peer, time.monotonic())
+            app.gcs_router.poll(time.monotonic())  # hands the value to the writer thread ...
+            app.store.flush()
+            app.gcs_router.poll(time.monotonic())  # ... and acknowledges it once it is on disk
             assert g.expect("PARAM_VALUE", 1.0, where=lambda m, n=name: m.param_id == n).param_value == value
     finally:
         g.close()

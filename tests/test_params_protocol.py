@@ -175,11 +175,12 @@ def test_persistence_across_restart(vehicle, tmp_path):
     assert reborn.config.fxteso.kappa1[0] == 12.5 and reborn.config.fxteso.max_substeps == 16
     assert reborn.config.vehicle.thrust_max_n == 45.0 and reborn.warnings == []
     # limits that need each other load together; bad or unknown entries are skipped by name
-    path.write_text(json.dumps({"params": {"THR_MIN": 40.0, "THR_MAX": 50.0, "NOM_MASS": -1, "GONE": 1}}))
+    path.write_text(json.dumps({"params": {"THR_MIN": 40.0, "THR_MAX": 60.0, "NOM_MASS": 5.0, "ESO_ALPHA1": -1,
+                                           "GONE": 1}}))
     reborn = ParamStore(path=path)
-    assert (reborn.config.vehicle.thrust_min_n, reborn.config.vehicle.thrust_max_n) == (40.0, 50.0)
-    assert reborn.config.vehicle.mass_kg == 1.75
-    assert any("NOM_MASS" in w for w in reborn.warnings) and any("GONE" in w for w in reborn.warnings)
+    assert (reborn.config.vehicle.thrust_min_n, reborn.config.vehicle.thrust_max_n) == (40.0, 60.0)
+    assert reborn.config.vehicle.mass_kg == 5.0 and reborn.config.fxteso.alpha1 == AutopilotConfig().fxteso.alpha1
+    assert any("ESO_ALPHA1" in w for w in reborn.warnings) and any("GONE" in w for w in reborn.warnings)
     path.write_text("{not json")
     reborn = ParamStore(path=path)
     assert reborn.config == AutopilotConfig() and len(reborn.warnings) == 1
@@ -241,10 +242,17 @@ def test_set_flood_is_bounded_and_persistence_batched(tmp_path):
         msg = mav.param_set_encode(1, 1, b"NOM_MASS", 1.0 + i * 1e-3, REAL32)
         msg._header = mavlink2.MAVLink_header(msg.id, srcSystem=255, srcComponent=190)
         service.handle(msg, ("127.0.0.1", 9), 0.0)
-    assert len(sent) == 100 and service.counters["rate_limited"] == 900
-    assert not (tmp_path / "p.json").exists()  # not one file write per PARAM_SET ...
-    service.poll(0.0)
-    assert json.loads((tmp_path / "p.json").read_text())["params"]["NOM_MASS"] == pytest.approx(1.099)  # ... one
+    assert service.counters["rate_limited"] == 900 and store.get("NOM_MASS") == pytest.approx(1.099)
+    assert sent == [] and not (tmp_path / "p.json").exists()  # no acknowledgement before the value is on disk
+    service.poll(0.0)  # one write for all of them, on the writer thread
+    assert store.file.flush()
+    service.poll(0.001)
+    assert len(sent) == 100 and store.file.counters["writes"] == 1
+    assert json.loads((tmp_path / "p.json").read_text())["params"]["NOM_MASS"] == pytest.approx(1.099)
     service.poll(1.0)  # the budget refills with time
     service.handle(msg, ("127.0.0.1", 9), 1.0)
+    service.poll(1.0)
+    assert store.file.flush()
+    service.poll(1.001)
     assert len(sent) == 101 and store.get("NOM_MASS") == pytest.approx(1.999)
+    store.close()

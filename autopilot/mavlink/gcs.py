@@ -272,6 +272,7 @@ class GroundStationLink:
         send, mav = self.link.send, self.link.mav
         self.store = store if store is not None else ParamStore(config)
         self.store.on_change = self._on_param_change
+        self.store.armed = self._armed
         self.params = ParamService(send, mav, self.store)
         self.missions = MissionService(send, mav, mission, set_current=self._on_set_current,
                                        mission_mode=self._mission_mode)
@@ -297,7 +298,7 @@ class GroundStationLink:
         self.link.expire(now_s)
 
     def next_deadline_s(self) -> float:
-        return self.telemetry.next_deadline_s()
+        return min(self.telemetry.next_deadline_s(), self.params.next_deadline_s())
 
     def gcs_alive(self, now_s: float | None = None) -> bool:
         now = self._clock() if now_s is None else now_s
@@ -330,6 +331,10 @@ class GroundStationLink:
             return self.missions.executor.set_current(seq)
         return v.commander.set_mission_current(seq) == M.MAV_RESULT_ACCEPTED
 
+    def _armed(self) -> bool:
+        v = self.vehicle()
+        return v is not None and v.commander.armed
+
     def _on_param_change(self, new_config: AutopilotConfig, spec: ParamSpec) -> None:
         if not spec.live:
             return  # applied at the next start (from the parameter file)
@@ -345,7 +350,7 @@ class GroundStationLink:
         return st
 
     def close(self) -> None:
-        self.store.flush()
+        self.store.close()  # every accepted value on disk, the writer thread stopped
         self.link.close()
 
 

@@ -10,13 +10,12 @@ float field (``service.PROTOCOL_CAPABILITIES`` declares PARAM_ENCODE_BYTEWISE). 
 
 from __future__ import annotations
 
+import collections
 import dataclasses
-import json
 import logging
 import math
 import os
 import struct
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, NamedTuple
@@ -25,6 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.config import CONTROLLER_NAMES, AutopilotConfig
 from autopilot.control.types import CHANNELS
+from autopilot.mavlink.param_file import ParamFile
 from autopilot.mavlink.service import Peer, SendFn, addressed_to_us
 from sitl_common.config import ConfigError, from_dict, to_dict
 
@@ -174,6 +174,8 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
     _real("LNDMC_TRIG_TIME", "commander.land_detect_s", 0.05, 10.0, "Landed: conditions held for [s]"),
     _real("LNDMC_ALT_MAX", "commander.land_alt_max_m", 0.1, 100.0, "Never landed above this height [m]"),
     _real("LNDMC_TKO_ALT", "commander.takeoff_detect_alt_m", 0.05, 10.0, "In air above this height [m]"),
+    _int("COM_PARAM_ARMED", "commander.critical_params_armed", 0, 1,
+         "Flight-critical parameters settable while armed (0 refused, 1 allowed)"),
     # failsafes
     _real("COM_DL_LOSS_T", "failsafe.gcs_loss_timeout_s", 1.0, 300.0, "GCS heartbeat loss timeout [s]"),
     _int("NAV_DLL_ACT", "failsafe.gcs_loss_action", 0, 3, "GCS loss action: 0 none, 1 hold, 2 return, 3 land"),
@@ -216,6 +218,34 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
                         ("TEL_HZ_SYS_TIME", "system_time_hz"), ("TEL_HZ_WIND_COV", "wind_cov_hz"),
                         ("TEL_HZ_MIS_CUR", "mission_current_hz"))],
 ])
+
+#: Config fields (dotted path, or a whole section) refused while armed unless COM_PARAM_ARMED is 1: what the
+#: airframe is believed to be (mass, inertia, geometry, rotor constants, thrust limits), the controller's
+#: structure, every failsafe action, timeout and threshold (one write could disable a failsafe), and
+#: COM_PARAM_ARMED itself. Gains, speeds and telemetry rates stay live (docs/gcs-protocols.md).
+FLIGHT_CRITICAL: frozenset[str] = frozenset({
+    "vehicle.mass_kg", "vehicle.inertia_kgm2", "vehicle.arm_length_m", "vehicle.thrust_coeff",
+    "vehicle.moment_coeff", "vehicle.omega_max_rad_s", "vehicle.idle_speed_fraction", "vehicle.gravity_mps2",
+    "vehicle.thrust_min_n", "vehicle.thrust_max_n",
+    "controller", "fxteso.alpha_rule", "fxteso.alpha1", "fxteso.beta1",
+    "failsafe",
+    "commander.critical_params_armed",
+})
+
+#: Config fields whose limits hold between them (the config's cross-field checks): a saved file's values of
+#: one group are applied all together or not at all, so refusing one leaves no inconsistent half applied.
+PARAM_GROUPS: tuple[tuple[str, ...], ...] = (
+    ("vehicle.mass_kg", "vehicle.gravity_mps2", "vehicle.thrust_min_n", "vehicle.thrust_max_n",
+     "vehicle.thrust_coeff", "vehicle.omega_max_rad_s"),  # thrust limits about the weight, rotors lift it
+    ("failsafe.battery_low", "failsafe.battery_critical"),
+    ("guidance.cruise_speed_mps", "guidance.max_speed_mps"),
+)
+
+
+def is_flight_critical(spec: ParamSpec) -> bool:
+    """Whether ``spec``'s field (or its section) is in :data:`FLIGHT_CRITICAL`."""
+    return spec.path in FLIGHT_CRITICAL or spec.path.split(".")[0] in FLIGHT_CRITICAL
+
 
 #: Config fields (dotted path, or a whole section) that are deliberately not parameters -> why.
 NOT_PARAMETERS: dict[str, str] = {
@@ -322,24 +352,33 @@ class ParamStore:
     """The parameters as a typed, validated view onto an :class:`AutopilotConfig`.
 
     ``config`` is the live tree (replaced, never mutated, on each accepted write). ``on_change(new_config,
-    spec)`` is called before a write takes effect and may veto it by returning False. Accepted writes are
-    persisted to ``path`` (JSON, written to a temp file then ``os.replace``) and reloaded at construction
-    (on top of the given config); bad entries in the file are skipped with a warning naming them.
+    spec)`` is called before a write takes effect and may veto it by returning False. ``armed()`` says whether
+    the vehicle is armed: then :data:`FLIGHT_CRITICAL` parameters are refused unless COM_PARAM_ARMED is 1.
+    Accepted writes are persisted to ``path`` (:class:`autopilot.mavlink.param_file.ParamFile`: atomic, fsynced,
+    on a writer thread) and reloaded at construction on top of the given config: any file content gives a
+    warning line or values, never an exception; bad entries are skipped by name, a :data:`PARAM_GROUPS` group
+    as a whole.
     """
 
     def __init__(self, config: AutopilotConfig | None = None, path: str | os.PathLike | None = None, *,
-                 table: Iterable[ParamSpec] = PARAM_TABLE, on_change: OnChange | None = None):
+                 table: Iterable[ParamSpec] = PARAM_TABLE, on_change: OnChange | None = None,
+                 armed: Callable[[], bool] | None = None):
         self.config = config if config is not None else AutopilotConfig()
         self.specs: tuple[ParamSpec, ...] = tuple(table)
         check_table(self.specs, self.config)
         self._index = {s.id: i for i, s in enumerate(self.specs)}
         self.path = Path(path) if path is not None else None
         self.on_change = on_change
+        self.armed: Callable[[], bool] = armed or (lambda: False)
         self._persisted: dict[str, float | int] = {}
-        self.dirty = False
+        self.version = 0  # accepted writes so far
+        self._submitted = 0  # the version last handed to the file
+        self._tickets: collections.deque[tuple[int, int]] = collections.deque()  # (file ticket, version)
+        self._saved = 0
         self.warnings: list[str] = []
-        if self.path is not None and self.path.exists():
-            self._load()
+        self.file = ParamFile(self.path, self._warn) if self.path is not None else None
+        if self.file is not None:
+            self._load(self.file.load())
 
     def __len__(self) -> int:
         return len(self.specs)
@@ -364,7 +403,7 @@ class ParamStore:
         return self.value(index)
 
     def set(self, param_id: str, value: float | int, *, persist: bool = True) -> SetResult:
-        """Validate and apply one write; when accepted, persist it now (or at the next :meth:`flush`)."""
+        """Validate and apply one write; when accepted, persist it now (``persist``) or at :meth:`save`."""
         index = self.index_of(param_id)
         if index is None:
             return SetResult(False, f"{param_id}: unknown parameter")
@@ -373,40 +412,77 @@ class ParamStore:
             new_config = self._with(self.config, {spec.id: value})
         except ConfigError as exc:
             return SetResult(False, str(exc))
+        if new_config == self.config:
+            return SetResult(True)  # the value it has: nothing to apply or save (allowed armed too)
+        if is_flight_critical(spec) and self.armed() and not self.config.commander.critical_params_armed:
+            return SetResult(False, f"{spec.id}: flight-critical, refused while armed (COM_PARAM_ARMED 0)")
         if self.on_change is not None and self.on_change(new_config, spec) is False:
             return SetResult(False, f"{spec.id}: refused by the vehicle now")
         self.config = new_config
         self._persisted[spec.id] = self.value(index)
-        self.dirty = True
+        self.version += 1
         if persist:
             self.flush()
         return SetResult(True)
 
-    def flush(self) -> None:
-        """Write the accepted values to ``path`` if any changed since the last write."""
-        if self.dirty:
-            self._save()  # (a failure is warned about once per write; the value stays applied)
-            self.dirty = False
+    # -- persistence -------------------------------------------------------------------------------
+
+    @property
+    def dirty(self) -> bool:
+        """Accepted writes not yet on disk."""
+        return self.saved_version < self.version
+
+    @property
+    def saved_version(self) -> int:
+        """Every accepted write up to this :attr:`version` is on disk (or failed to be, warned)."""
+        if self.file is None:
+            return self.version
+        done = self.file.completed
+        while self._tickets and self._tickets[0][0] <= done:
+            self._saved = self._tickets.popleft()[1]
+        return self._saved
+
+    def save(self) -> None:
+        """Hand the accepted values to the writer thread if any changed since the last hand-over (never blocks)."""
+        if self.file is not None and self._submitted < self.version:
+            self._tickets.append((self.file.submit(self._persisted), self.version))
+            self._submitted = self.version
+
+    def flush(self, timeout_s: float = 5.0) -> None:
+        """Save and wait until the file holds every accepted value (a failure is warned; values stay applied)."""
+        self.save()
+        if self.file is not None:
+            self.file.flush(timeout_s)
+
+    def close(self) -> None:
+        """Flush and stop the writer thread."""
+        self.save()
+        if self.file is not None:
+            self.file.close()
 
     # -- conversion and validation ------------------------------------------------------------------
 
-    def _field_value(self, spec: ParamSpec, value: float | int) -> Any:
-        """Check a wire value against the spec; return what the config field holds."""
+    def _field_value(self, spec: ParamSpec, value: Any) -> Any:
+        """Check a wire (or file) value against the spec; return what the config field holds."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{spec.id}: expected a number (got {value!r})")
-        if not math.isfinite(value):
+            raise ConfigError(f"{spec.id}: expected a number (got {_short(value)})")
+        try:
+            number = float(value)
+        except OverflowError:  # an integer past float range (a file can hold one)
+            raise ConfigError(f"{spec.id}: must be in [{spec.min:g}, {spec.max:g}] (got {_short(value)})") from None
+        if not math.isfinite(number):
             raise ConfigError(f"{spec.id}: must be finite (got {value!r})")
-        if spec.type == INT32 and value != int(value):
+        if spec.type == INT32 and number != int(number):
             raise ConfigError(f"{spec.id}: must be an integer (got {value!r})")
-        if not spec.min <= value <= spec.max:
-            raise ConfigError(f"{spec.id}: must be in [{spec.min:g}, {spec.max:g}] (got {value!r})")
+        if not spec.min <= number <= spec.max:
+            raise ConfigError(f"{spec.id}: must be in [{spec.min:g}, {spec.max:g}] (got {_short(value)})")
         if spec.choices:
-            return spec.choices[int(value)]
+            return spec.choices[int(number)]
         current = _field(self.config, spec.path)
         current = current[spec.index] if spec.index is not None else current
         if isinstance(current, bool):
-            return bool(value)
-        return int(value) if spec.type == INT32 else float(value) / spec.scale
+            return bool(number)
+        return int(number) if spec.type == INT32 else number / spec.scale
 
     def _with(self, config: AutopilotConfig, values: dict[str, float | int]) -> AutopilotConfig:
         """A validated copy of ``config`` with parameter ``values`` applied (ConfigError names the field).
@@ -422,65 +498,70 @@ class ParamStore:
             config = _replaced(config, parent, changes)
         return config
 
-    # -- persistence -------------------------------------------------------------------------------
-
     def _warn(self, text: str) -> None:
         self.warnings.append(text)
         log.warning("params: %s", text)
 
-    def _load(self) -> None:
-        try:
-            data = json.loads(self.path.read_text())
-            values = data["params"]
-            if not isinstance(values, dict):
-                raise ValueError("'params' is not a table")
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            self._warn(f"{self.path}: ignored, unreadable ({exc})")
-            return
+    def _load(self, values: dict[str, Any]) -> None:
+        """Apply a saved table: all together, else group by group (:data:`PARAM_GROUPS`) and one by one until
+        nothing more applies. Whatever is skipped is named, and the file is kept aside before it is rewritten."""
         known = {}
         for pid, value in values.items():
             if pid in self._index:
                 known[pid] = value
             else:
-                self._warn(f"{self.path}: {pid}: unknown parameter, skipped")
-        try:  # all together first: cross-field limits (e.g. THR_MIN < THR_MAX) may need both
+                self._warn(f"{self.path}: {_short(pid)}: unknown parameter, skipped")
+        try:
             self.config = self._with(self.config, known)
             self._persisted.update(known)
-            return
         except ConfigError:
-            pass
-        pending, errors, progress = dict(known), {}, True
-        while pending and progress:  # one at a time until nothing more applies (limits may need an order)
-            errors, progress = {}, False
-            for pid, value in list(pending.items()):
-                try:
-                    self.config = self._with(self.config, {pid: value})
-                    self._persisted[pid] = pending.pop(pid)
-                    progress = True
-                except ConfigError as exc:
-                    errors[pid] = exc
-        for exc in errors.values():
-            self._warn(f"{self.path}: {exc}, skipped")
+            self._load_in_units(known)
+        if len(self._persisted) < len(values):
+            self.file.keep_aside(f"{len(values) - len(self._persisted)} of its entries not applied")
 
-    def _save(self) -> None:
-        if self.path is None:
-            return
-        text = json.dumps({"format": "fxt-sitl parameters", "version": 1, "params": self._persisted},
-                          indent=1, sort_keys=True)
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent)
+    def _load_in_units(self, known: dict[str, Any]) -> None:
+        for pid in list(known):  # a value bad on its own (type, range) is skipped alone, not with its group
             try:
-                with os.fdopen(fd, "w") as fh:
-                    fh.write(text + "\n")
-                    fh.flush()
-                    os.fsync(fh.fileno())
-                os.replace(tmp, self.path)
-            except BaseException:
-                os.unlink(tmp)
-                raise
-        except OSError as exc:
-            self._warn(f"{self.path}: could not persist ({exc}); value applied for this run only")
+                self._field_value(self.specs[self._index[pid]], known[pid])
+            except ConfigError as exc:
+                self._warn(f"{self.path}: {exc}, skipped")
+                del known[pid]
+        by_path = {}
+        for pid in known:
+            by_path.setdefault(self.specs[self._index[pid]].path, []).append(pid)
+        units: list[tuple[str, ...]] = []
+        grouped: set[str] = set()
+        for group in PARAM_GROUPS:
+            ids = tuple(pid for path in group for pid in by_path.get(path, ()))
+            if ids:
+                units.append(ids)
+                grouped.update(ids)
+        units += [(pid,) for pid in known if pid not in grouped]
+        errors: dict[tuple[str, ...], ConfigError] = {}
+        progress = True
+        while units and progress:  # until nothing more applies (limits may need an order)
+            errors, progress = {}, False
+            for unit in list(units):
+                try:
+                    self.config = self._with(self.config, {pid: known[pid] for pid in unit})
+                except ConfigError as exc:
+                    errors[unit] = exc
+                    continue
+                self._persisted.update({pid: known[pid] for pid in unit})
+                units.remove(unit)
+                progress = True
+        for unit, exc in errors.items():
+            together = f" ({', '.join(unit)} skipped together)" if len(unit) > 1 else ""
+            self._warn(f"{self.path}: {exc}, skipped{together}")
+
+
+def _short(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters (a file may hold a 400-digit number or a long string)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int past the interpreter's str() digit limit
+        return f"an integer of {value.bit_length()} bits"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 # -- wire encoding (bytewise) -------------------------------------------------------------------------
@@ -521,23 +602,24 @@ class ParamService:
     to every ground station (broadcast) with the value now held: the new one, or the unchanged one when
     refused (NaN, out of range, wrong type, config validation, vetoed). Unknown ids are ignored (stable
     spec: no PARAM_VALUE exists to send; PARAM_ERROR is still work-in-progress) and counted. Writes are
-    persisted from :meth:`poll` (at most every ``flush_interval_s``), and handled at most ``max_set_rate_hz``
-    per second (beyond: dropped and counted, the sender retries), so a flood cannot stall the loop.
+    handled at most ``max_set_rate_hz`` per second (beyond: dropped and counted, the sender retries), so a
+    flood cannot stall the loop. An accepted write is acknowledged only once it is on disk: :meth:`poll` hands
+    the values to the store's writer thread and sends the PARAM_VALUE when the write (write + fsync +
+    rename) is done, so an acknowledged value survives a kill -9 and the loop never waits for the disk.
     """
 
     handles = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
 
     def __init__(self, send: SendFn, mav, store: ParamStore, *, list_rate_hz: float = 400.0, burst: int = 8,
-                 max_set_rate_hz: float = 100.0, flush_interval_s: float = 0.5):
+                 max_set_rate_hz: float = 100.0):
         self._send = send
         self.mav = mav
         self.store = store
         self.list_rate_hz = list_rate_hz
         self.burst = burst
         self.max_set_rate_hz = max_set_rate_hz
-        self.flush_interval_s = flush_interval_s
         self._set_tokens: dict[Peer, list[float]] = {}  # per peer [tokens, last refill s]: one flood starves no other
-        self._next_flush_s = 0.0
+        self._acks: collections.deque[tuple[int, int]] = collections.deque()  # (store version, index) once saved
         self._jobs: dict[Peer, _ListJob] = {}
         self._tokens = float(burst)
         self._last_poll_s: float | None = None
@@ -592,16 +674,25 @@ class ParamService:
         if not result.accepted:
             self.last_refusal = result.reason
             log.info("PARAM_SET refused: %s", result.reason)
-        self._send(self.value_message(index), None)
+        if self.store.saved_version < self.store.version:  # acknowledged once on disk (from poll)
+            self._acks.append((self.store.version, index))
+        else:
+            self._send(self.value_message(index), None)
+
+    def next_deadline_s(self) -> float:
+        """Soon while an acknowledgement waits for the disk (the writer thread cannot wake the loop)."""
+        return (self._last_poll_s or 0.0) + 0.002 if self._acks else math.inf
 
     def poll(self, now_s: float) -> None:
         if self._last_poll_s is not None:
             dt = now_s - self._last_poll_s
             self._tokens = min(self.burst, self._tokens + dt * self.list_rate_hz)
         self._last_poll_s = now_s
-        if self.store.dirty and now_s >= self._next_flush_s:  # accepted writes reach the file within ~0.5 s
-            self._next_flush_s = now_s + self.flush_interval_s
-            self.store.flush()
+        if self._acks:
+            self.store.save()  # coalesced: what was accepted since the last hand-over, in one write
+            saved = self.store.saved_version
+            while self._acks and self._acks[0][0] <= saved:
+                self._send(self.value_message(self._acks.popleft()[1]), None)
         while self._jobs and self._tokens >= 1.0:
             peer, job = next(iter(self._jobs.items()))
             self._send(self.value_message(job.next_index), peer)
@@ -613,5 +704,5 @@ class ParamService:
                 self._jobs[peer] = self._jobs.pop(peer)
 
 
-__all__ = ["ParamSpec", "PARAM_TABLE", "NOT_PARAMETERS", "ParamStore", "ParamService", "SetResult",
+__all__ = ["ParamSpec", "PARAM_TABLE", "NOT_PARAMETERS", "FLIGHT_CRITICAL", "PARAM_GROUPS", "is_flight_critical", "ParamStore", "ParamService", "SetResult",
            "encode_value", "decode_value", "uncovered_fields", "check_table", "REAL32", "INT32", "CHANNEL_TAGS"]

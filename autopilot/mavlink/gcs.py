@@ -31,6 +31,7 @@ from autopilot.mavlink.missions import MissionService
 from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
 from autopilot.mavlink.setpoints import SetpointService
+from autopilot.mavlink.statustext import StatusTextLimiter
 from autopilot.mavlink.telemetry import TelemetryService
 from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, parse_host_port,
                                       resolve_ipv4)
@@ -49,6 +50,10 @@ class PeerState:
     system_id: int = 0
     component_id: int = 0
     gcs: bool = False  # sent a HEARTBEAT of type MAV_TYPE_GCS
+
+
+def _text(text: Any) -> str:
+    return text.decode("utf-8", "replace") if isinstance(text, (bytes, bytearray)) else str(text)
 
 
 def parse_output(text: str) -> Peer:
@@ -89,6 +94,7 @@ class GcsLink(MavlinkSocket):
         self.peers: OrderedDict[Peer, PeerState] = OrderedDict()
         self._v1: OrderedDict[Peer, mavlink2.MAVLink] = OrderedDict()
         self.last_gcs_heartbeat_s: float | None = None
+        self.statustext_limit = StatusTextLimiter()
         self.counters = {"v1_frames": 0, "v1_bad": 0, "own_echo": 0, "frames": 0, "sent": 0, "peers_seen": 0}
 
     # -- input -------------------------------------------------------------------------------------------
@@ -160,6 +166,12 @@ class GcsLink(MavlinkSocket):
         """A MAV_TYPE_GCS HEARTBEAT arrived within ``timeout_s`` (from any peer)."""
         return self.last_gcs_heartbeat_s is not None and now_s - self.last_gcs_heartbeat_s < timeout_s
 
+    def report_suppressed(self, now_s: float) -> None:
+        """The STATUSTEXT held back by the rate limit, one summary per cause when due (and a log line)."""
+        for severity, text in self.statustext_limit.reports(now_s):
+            self._log(f"STATUSTEXT rate limit: {text}")
+            self._send(self.mav.statustext_encode(severity, text.encode("utf-8", "replace")[:50]), None)
+
     def expire(self, now_s: float) -> None:
         """Forget peers silent for ``peer_timeout_s`` (outputs always stay)."""
         while self.peers:
@@ -173,14 +185,21 @@ class GcsLink(MavlinkSocket):
 
     # -- output ------------------------------------------------------------------------------------------
     def send(self, msg: Any, peer: Peer | None = None) -> None:
-        """Send to ``peer``, or (None) to every output and live peer. Errors are counted, never raised."""
+        """Send to ``peer``, or (None) to every output and live peer. Errors are counted, never raised.
+        STATUSTEXT passes the per-cause rate limit (:class:`autopilot.mavlink.statustext.StatusTextLimiter`)."""
+        if msg.get_type() == "STATUSTEXT" and not self.statustext_limit.admit(
+                msg.severity, _text(msg.text), self._clock()):
+            return
+        self._send(msg, peer)
+
+    def _send(self, msg: Any, peer: Peer | None) -> None:
         frame = self.encoder.pack(msg)
         self.counters["sent"] += self.send_frame_to(frame, [peer] if peer is not None else self.destinations())
         if self.on_send is not None:
             self.on_send(msg)
 
     def stats(self) -> dict:
-        return {**self.counters, "datagrams": self.datagrams, "send_errors": self.send_errors,
+        return {**self.counters, "statustext_suppressed": self.statustext_limit.suppressed, "datagrams": self.datagrams, "send_errors": self.send_errors,
                 "recv_errors": self.recv_errors, "drops": dict(self.decoder.drops),
                 "peers": [f"{h}:{p}" for h, p in self.peers], "outputs": [f"{h}:{p}" for h, p in self.outputs],
                 "address": f"{self.address[0]}:{self.address[1]}"}
@@ -296,6 +315,7 @@ class GroundStationLink:
 
     def poll(self, now_s: float) -> None:
         self.link.expire(now_s)
+        self.link.report_suppressed(now_s)
 
     def next_deadline_s(self) -> float:
         return min(self.telemetry.next_deadline_s(), self.params.next_deadline_s())

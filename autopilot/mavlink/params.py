@@ -415,7 +415,7 @@ class ParamStore:
         if new_config == self.config:
             return SetResult(True)  # the value it has: nothing to apply or save (allowed armed too)
         if is_flight_critical(spec) and self.armed() and not self.config.commander.critical_params_armed:
-            return SetResult(False, f"{spec.id}: flight-critical, refused while armed (COM_PARAM_ARMED 0)")
+            return SetResult(False, f"{spec.id}: refused while armed (COM_PARAM_ARMED 0)")
         if self.on_change is not None and self.on_change(new_config, spec) is False:
             return SetResult(False, f"{spec.id}: refused by the vehicle now")
         self.config = new_config
@@ -674,6 +674,8 @@ class ParamService:
         if not result.accepted:
             self.last_refusal = result.reason
             log.info("PARAM_SET refused: %s", result.reason)
+            self._send(self.mav.statustext_encode(mavlink2.MAV_SEVERITY_WARNING,
+                                                  result.reason.encode("utf-8", "replace")[:50]), None)
         if self.store.saved_version < self.store.version:  # acknowledged once on disk (from poll)
             self._acks.append((self.store.version, index))
         else:

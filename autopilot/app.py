@@ -50,9 +50,8 @@ class AutopilotApp:
         if config.gcs.enabled:  # saved parameters apply on top of defaults < TOML < environment < flags
             from autopilot.mavlink.params import ParamStore
 
-            self.store = ParamStore(config, config.gcs.param_file or None)
-            for warning in self.store.warnings:
-                log(f"warning: parameters: {warning}")
+            self.store = ParamStore(config, config.gcs.param_file or None,
+                                    warn=lambda text: log(f"warning: parameters: {text}"))
             config = self.store.config
         self.config = config
         hil = config.hil

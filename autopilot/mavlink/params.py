@@ -352,7 +352,8 @@ class ParamStore:
     """The parameters as a typed, validated view onto an :class:`AutopilotConfig`.
 
     ``config`` is the live tree (replaced, never mutated, on each accepted write). ``on_change(new_config,
-    spec)`` is called before a write takes effect and may veto it by returning False. ``armed()`` says whether
+    spec)`` is called before a write takes effect and may veto it by returning False; ``warn(line)`` gets each
+    warning (from the writer thread too; default: the logging module). ``armed()`` says whether
     the vehicle is armed: then :data:`FLIGHT_CRITICAL` parameters are refused unless COM_PARAM_ARMED is 1.
     Accepted writes are persisted to ``path`` (:class:`autopilot.mavlink.param_file.ParamFile`: atomic, fsynced,
     on a writer thread) and reloaded at construction on top of the given config: any file content gives a
@@ -362,7 +363,7 @@ class ParamStore:
 
     def __init__(self, config: AutopilotConfig | None = None, path: str | os.PathLike | None = None, *,
                  table: Iterable[ParamSpec] = PARAM_TABLE, on_change: OnChange | None = None,
-                 armed: Callable[[], bool] | None = None):
+                 armed: Callable[[], bool] | None = None, warn: Callable[[str], None] | None = None):
         self.config = config if config is not None else AutopilotConfig()
         self.specs: tuple[ParamSpec, ...] = tuple(table)
         check_table(self.specs, self.config)
@@ -376,6 +377,7 @@ class ParamStore:
         self._tickets: collections.deque[tuple[int, int]] = collections.deque()  # (file ticket, version)
         self._saved = 0
         self.warnings: list[str] = []
+        self._emit = warn
         self.file = ParamFile(self.path, self._warn) if self.path is not None else None
         if self.file is not None:
             self._load(self.file.load())
@@ -499,8 +501,12 @@ class ParamStore:
         return config
 
     def _warn(self, text: str) -> None:
+        """One line: kept in :attr:`warnings` and given to ``warn`` (else the logging module)."""
         self.warnings.append(text)
-        log.warning("params: %s", text)
+        if self._emit is not None:
+            self._emit(text)
+        else:
+            log.warning("params: %s", text)
 
     def _load(self, values: dict[str, Any]) -> None:
         """Apply a saved table: all together, else group by group (:data:`PARAM_GROUPS`) and one by one until

@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.config import VehicleModel, ZenohParams, ZenohRates, load_config
 from autopilot.control.types import Command, ControllerDiagnostics, Measurement, Reference
 from autopilot.telemetry import schema
-from autopilot.telemetry.zenoh_bridge import (CONNECT_RETRY, TickTelemetry, ZenohBridge, build_zenoh_config,
+from autopilot.telemetry.zenoh_bridge import (CONNECT_RETRY, QUERY_REFRESH_S, TickTelemetry, ZenohBridge, build_zenoh_config,
                                               cli_overrides, add_cli_arguments, encode_json)
 from sitl_common.config import ConfigError
 
@@ -434,9 +434,33 @@ def test_snapshot_and_params_queryables_answer():
         schema.validate(params, "params")
         assert params["params"] == {"ESO_K1_X": 10.0, "NOM_MASS": 1.75}
         calls["fail"] = True
+        time.sleep(1.5 * QUERY_REFRESH_S)  # past the last reply's lifetime: the next query builds anew
         reply = next(iter(session.get("sitl/q1/snapshot", timeout=3.0)))
         assert reply.ok is None and "commander busy" in reply.err.payload.to_string()
         assert bridge.publish("probe", {"still": "alive"})
+    finally:
+        session.close()
+        bridge.close()
+
+
+def test_a_query_flood_is_answered_from_a_reply_rebuilt_at_most_every_refresh_interval():
+    """150 queries/s for 1 s: every one answered, the snapshot built about 1 s / QUERY_REFRESH_S times, not 150."""
+    port = free_port()
+    builds = []
+    bridge = ZenohBridge(ZenohParams(listen=(ep(port),)), "q2", snapshot=lambda: builds.append(1) or {})
+    session = client(port)
+    try:
+        replies = []
+        t0 = time.monotonic()
+        for k in range(150):
+            session.get("sitl/q2/snapshot", replies.append, timeout=3.0)
+            time.sleep(max(0.0, t0 + (k + 1) / 150.0 - time.monotonic()))
+        elapsed = time.monotonic() - t0
+        assert wait_for(lambda: len(replies) == 150)
+        assert all(r.ok is not None for r in replies)
+        st = bridge.stats()
+        assert st["queries"] == 150 and st["query_builds"] == len(builds)
+        assert 1 <= len(builds) <= elapsed / QUERY_REFRESH_S + 2
     finally:
         session.close()
         bridge.close()

@@ -3,7 +3,9 @@
 ``ZenohBridge.publish(topic, payload)`` rate-limits per topic, appends to a bounded queue (oldest dropped
 and counted) and returns; a worker thread encodes JSON and puts on ``sitl/<vehicle>/<topic>``. The bridge
 also holds the liveliness token ``sitl/<vehicle>`` and the queryables ``sitl/<vehicle>/snapshot`` (and
-``…/params`` when given a callback). Key space, payloads and deployment: docs/zenoh.md.
+``…/params`` when given a callback), answered on zenoh's threads from a reply rebuilt at most every
+:data:`QUERY_REFRESH_S` (a query flood costs the loop nothing measurable). Key space, payloads and deployment:
+docs/zenoh.md.
 
 Session (see :func:`build_zenoh_config`): by default a peer LISTENING on tcp/127.0.0.1:7447 with multicast
 scouting off, so a client connecting there sees the data with no router. With ``connect`` endpoints, a json5
@@ -38,6 +40,7 @@ DEFAULT_LISTEN = ZenohParams().listen
 CONNECT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
 EARLY_S = 0.5e-3  # rate-gate tolerance for early samples, s (well under a 100 Hz tick)
 _RESERVED_SNAPSHOT_KEYS = frozenset({"schema", "t", "vehicle", "topics", "bridge"})
+QUERY_REFRESH_S = 0.1  # a queryable's reply is rebuilt at most this often; queries in between get the last one
 
 
 def build_zenoh_config(params: ZenohParams, environ: Mapping[str, str] | None = None,
@@ -154,7 +157,10 @@ class ZenohBridge:
         self._gates: dict[str, _RateGate] = {}
         self._queue: collections.deque = collections.deque(maxlen=config.queue_size)
         self._cond = threading.Condition(threading.Lock())
-        self._counts = dict.fromkeys(("published", "throttled", "dropped", "sent", "errors", "queue_max"), 0)
+        self._counts = dict.fromkeys(("published", "throttled", "dropped", "sent", "errors", "queue_max",
+                                      "queries", "query_builds"), 0)
+        self._replies: dict[str, tuple[float, bytes]] = {}  # key -> (built at, encoded reply)
+        self._reply_lock = threading.Lock()
         self._inflight = 0
         self._closing = False
         self._closed = False
@@ -298,9 +304,23 @@ class ZenohBridge:
         with self._latest_lock:
             return max((p.get("t", 0.0) for p in self._latest.values() if isinstance(p, dict)), default=0.0)
 
+    def _reply_bytes(self, key: str, build: Callable[[], Mapping[str, Any]]) -> bytes:
+        """The encoded reply for ``key``: rebuilt at most every :data:`QUERY_REFRESH_S`, so a query flood costs
+        the process (and the control loop beside it, which shares the interpreter) a bounded amount of work."""
+        with self._reply_lock:  # one build at a time; queries meanwhile wait for it and share it
+            self._counts["queries"] += 1
+            now = time.monotonic()
+            cached = self._replies.get(key)
+            if cached is not None and now - cached[0] < QUERY_REFRESH_S:
+                return cached[1]
+            data = encode_json(build())
+            self._counts["query_builds"] += 1
+            self._replies[key] = (now, data)
+            return data
+
     def _reply(self, query: zenoh.Query, key: str, build: Callable[[], Mapping[str, Any]]) -> None:
         try:
-            query.reply(key, encode_json(build()), encoding=zenoh.Encoding.APPLICATION_JSON)
+            query.reply(key, self._reply_bytes(key, build), encoding=zenoh.Encoding.APPLICATION_JSON)
         except Exception as exc:  # never let a callback error escape into zenoh's thread
             log.warning("zenoh: query on %s failed: %s", key, exc)
             try:

@@ -1,0 +1,98 @@
+"""A Zenoh query flood against the control loop (issue 11): deadline misses with and without it.
+
+    python -m benchmarks.zenoh_queries [--duration S] [--rate HZ] [--repeat N] [--out DIR]
+
+Flies the paper scenario in free-running real time (``sitl latency``'s clock: a tick whose reply misses its
+deadline is a miss, counted by the plant) with Zenoh telemetry on, for ``--duration`` s. In the second half a
+client asks ``sitl/1/snapshot`` and ``sitl/1/params`` (alternately) at ``--rate`` queries per second. Prints
+the deadline misses of the quiet half and of the flooded half, and the replies received. Opens Zenoh's port
+7447: run it in a network namespace of its own. The machine is shared: compare figures of one sitting.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from autopilot.timing import distribution
+from gcs_tools.flightlogs import read_csv
+from gcs_tools.launch import TwoProcessFlight
+
+
+def flood(rate_hz: float, start_s: float, stop: threading.Event, counts: dict) -> None:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    keys = ("sitl/1/snapshot", "sitl/1/params")
+
+    def on_reply(reply) -> None:
+        counts["ok" if reply.ok is not None else "err"] += 1
+
+    try:
+        time.sleep(max(0.0, start_s - time.monotonic()))
+        t0, k = time.monotonic(), 0
+        while not stop.is_set():
+            session.get(keys[k % 2], on_reply, timeout=2.0)
+            counts["sent"] += 1
+            k += 1
+            time.sleep(max(0.0, t0 + k / rate_hz - time.monotonic()))
+        time.sleep(0.5)  # the last replies
+    finally:
+        session.close()
+
+
+def run(out: Path, duration_s: float, rate_hz: float) -> dict:
+    flight = TwoProcessFlight(out, scenario="paper", duration_s=duration_s, realtime=True, zenoh=True, gcs=True,
+                              autopilot_overrides={"gcs": {"listen_port": 0, "outputs": [], "param_file": ""}})
+    counts = {"sent": 0, "ok": 0, "err": 0}
+    stop = threading.Event()
+    flight.start()
+    half_s = duration_s / 2.0
+    thread = threading.Thread(target=flood, args=(rate_hz, time.monotonic() + half_s, stop, counts), daemon=True)
+    if rate_hz > 0:
+        thread.start()
+    try:
+        flight.wait()
+    finally:
+        stop.set()
+        flight.kill()
+    if rate_hz > 0:
+        thread.join(5.0)
+    plant = read_csv(out / "plant_timing.csv")
+    t_s = plant["t_us"] * 1e-6
+    miss = np.nan_to_num(plant["deadline_miss"]).astype(bool)
+    quiet, flooded = t_s < half_s, t_s >= half_s + 0.5  # the flood starts on the wall clock, ~at half time
+    rtt_ms = plant["rtt_us"] * 1e-3
+    return {"quiet_misses": int(miss[quiet].sum()), "quiet_ticks": int(quiet.sum()),
+            "flood_misses": int(miss[flooded].sum()), "flood_ticks": int(flooded.sum()),
+            "quiet_rtt_ms": distribution(rtt_ms[quiet]), "flood_rtt_ms": distribution(rtt_ms[flooded]), **counts}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.zenoh_queries", description=__doc__.splitlines()[0])
+    p.add_argument("--duration", type=float, default=20.0, metavar="S")
+    p.add_argument("--rate", type=float, default=150.0, metavar="HZ", help="queries per second (0: none)")
+    p.add_argument("--repeat", type=int, default=1)
+    p.add_argument("--out", metavar="DIR", help="keep the flights' logs here")
+    args = p.parse_args(argv)
+    base = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="zenoh_queries_"))
+    for i in range(args.repeat):
+        r = run(base / f"run{i}", args.duration, args.rate)
+        print(f"run {i}: quiet half {r['quiet_misses']} misses / {r['quiet_ticks']} ticks; "
+              f"{args.rate:g} queries/s half {r['flood_misses']} misses / {r['flood_ticks']} ticks; "
+              f"queries sent {r['sent']}, replies {r['ok']} ok, {r['err']} errors; round trip p99/max ms quiet "
+              f"{r['quiet_rtt_ms']['p99']:.2f}/{r['quiet_rtt_ms']['max']:.2f}, flooded "
+              f"{r['flood_rtt_ms']['p99']:.2f}/{r['flood_rtt_ms']['max']:.2f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -200,6 +200,7 @@ class AutopilotApp:
             g = self.gcs
             out["gcs"] = {**g.link.stats(), "unrouted": dict(self.gcs_router.unrouted),
                           "service_errors": self.gcs_router.service_errors, "params": dict(g.params.counters),
+                          "param_file": g.store.file.stats() if g.store.file is not None else None,
                           "missions": dict(g.missions.counters), "commands": dict(g.commands.counters),
                           "telemetry": dict(g.telemetry.counters)}
         v = self.core.vehicle

@@ -43,6 +43,7 @@ FUZZ = [
                           b'"NAV_DLL_ACT": true, "CTRL_TYPE": null, "ASMC_LAM_Z": {"a": 1}}}'),
     ("non-finite numbers", b'{"params": {"NOM_MASS": NaN, "THR_MAX": Infinity, "THR_MIN": -Infinity}}'),
     ("a huge key", b'{"params": {"' + b"K" * 100_000 + b'": 1}}'),
+    ("100 000 unknown keys", json.dumps({"params": {f"JUNK{i}": i for i in range(100_000)}}).encode()),
     ("larger than 1 MiB", b'{"params": {}, "pad": "' + b" " * (1 << 20) + b'"}'),
     ("truncated", b'{"format": "fxt-sitl parameters", "version": 1, "params": {"NOM_MASS": 1.'),
 ]
@@ -55,6 +56,7 @@ def test_any_file_content_gives_warning_lines_or_defaults_never_an_exception(tmp
     path.write_bytes(content)
     store = ParamStore(path=path)
     assert store.warnings and all("\n" not in w and len(w) < 400 for w in store.warnings), store.warnings
+    assert len(store.warnings) <= 22
     assert store.config == DEFAULTS  # nothing in these files is a usable value
     assert store.set("MPC_XY_CRUISE", 4.0).accepted  # the first save keeps the file aside, byte for byte
     assert (tmp_path / "params.json.bad").read_bytes() == content

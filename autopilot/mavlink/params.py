@@ -378,6 +378,7 @@ class ParamStore:
         self._saved = 0
         self.warnings: list[str] = []
         self._emit = warn
+        self._skips = 0
         self.file = ParamFile(self.path, self._warn) if self.path is not None else None
         if self.file is not None:
             self._load(self.file.load())
@@ -508,6 +509,12 @@ class ParamStore:
         else:
             log.warning("params: %s", text)
 
+    def _skipped(self, text: str) -> None:
+        """A warning line per skipped entry, the first :data:`MAX_SKIP_LINES`; then one line counting the rest."""
+        self._skips += 1
+        if self._skips <= MAX_SKIP_LINES:
+            self._warn(f"{self.path}: {text}")
+
     def _load(self, values: dict[str, Any]) -> None:
         """Apply a saved table: all together, else group by group (:data:`PARAM_GROUPS`) and one by one until
         nothing more applies. Whatever is skipped is named, and the file is kept aside before it is rewritten."""
@@ -516,12 +523,14 @@ class ParamStore:
             if pid in self._index:
                 known[pid] = value
             else:
-                self._warn(f"{self.path}: {_short(pid)}: unknown parameter, skipped")
+                self._skipped(f"{_short(pid)}: unknown parameter, skipped")
         try:
             self.config = self._with(self.config, known)
             self._persisted.update(known)
         except ConfigError:
             self._load_in_units(known)
+        if self._skips > MAX_SKIP_LINES:
+            self._warn(f"{self.path}: {self._skips - MAX_SKIP_LINES} more entries skipped")
         if len(self._persisted) < len(values):
             self.file.keep_aside(f"{len(values) - len(self._persisted)} of its entries not applied")
 
@@ -530,7 +539,7 @@ class ParamStore:
             try:
                 self._field_value(self.specs[self._index[pid]], known[pid])
             except ConfigError as exc:
-                self._warn(f"{self.path}: {exc}, skipped")
+                self._skipped(f"{exc}, skipped")
                 del known[pid]
         by_path = {}
         for pid in known:
@@ -558,7 +567,10 @@ class ParamStore:
                 progress = True
         for unit, exc in errors.items():
             together = f" ({', '.join(unit)} skipped together)" if len(unit) > 1 else ""
-            self._warn(f"{self.path}: {exc}, skipped{together}")
+            self._skipped(f"{exc}, skipped{together}")
+
+
+MAX_SKIP_LINES = 20  # skipped entries of a saved file named one per line; the rest counted in one
 
 
 def _short(value: Any, limit: int = 40) -> str:

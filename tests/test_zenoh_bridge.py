@@ -25,8 +25,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.config import VehicleModel, ZenohParams, ZenohRates, load_config
 from autopilot.control.types import Command, ControllerDiagnostics, Measurement, Reference
 from autopilot.telemetry import schema
-from autopilot.telemetry.zenoh_bridge import (CONNECT_RETRY, QUERY_REFRESH_S, TickTelemetry, ZenohBridge, build_zenoh_config,
-                                              cli_overrides, add_cli_arguments, encode_json)
+from autopilot.telemetry.zenoh_bridge import (CONNECT_RETRY, QUERY_BACKLOG, QUERY_RATE_HZ, QUERY_REFRESH_S,
+                                              TickTelemetry, ZenohBridge, build_zenoh_config, cli_overrides,
+                                              add_cli_arguments, encode_json)
 from sitl_common.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -443,8 +444,9 @@ def test_snapshot_and_params_queryables_answer():
         bridge.close()
 
 
-def test_a_query_flood_is_answered_from_a_reply_rebuilt_at_most_every_refresh_interval():
-    """150 queries/s for 1 s: every one answered, the snapshot built about 1 s / QUERY_REFRESH_S times, not 150."""
+def test_a_query_flood_is_answered_at_a_bounded_rate_from_a_reply_rebuilt_at_most_every_refresh_interval():
+    """150 queries/s for 1 s: at most QUERY_RATE_HZ a second answered (zenoh drops the rest before Python sees
+    them), every answer whole, the snapshot built about 1 s / QUERY_REFRESH_S times, not 150."""
     port = free_port()
     builds = []
     bridge = ZenohBridge(ZenohParams(listen=(ep(port),)), "q2", snapshot=lambda: builds.append(1) or {})
@@ -455,11 +457,13 @@ def test_a_query_flood_is_answered_from_a_reply_rebuilt_at_most_every_refresh_in
         for k in range(150):
             session.get("sitl/q2/snapshot", replies.append, timeout=3.0)
             time.sleep(max(0.0, t0 + (k + 1) / 150.0 - time.monotonic()))
+        time.sleep(0.5)  # the last answers (and nothing more comes)
         elapsed = time.monotonic() - t0
-        assert wait_for(lambda: len(replies) == 150)
         assert all(r.ok is not None for r in replies)
+        assert json.loads(replies[-1].ok.payload.to_bytes())["vehicle"] == "q2"
         st = bridge.stats()
-        assert st["queries"] == 150 and st["query_builds"] == len(builds)
+        assert st["queries"] == len(replies) and st["query_builds"] == len(builds)
+        assert 10 <= len(replies) <= elapsed * QUERY_RATE_HZ + QUERY_BACKLOG + 2
         assert 1 <= len(builds) <= elapsed / QUERY_REFRESH_S + 2
     finally:
         session.close()

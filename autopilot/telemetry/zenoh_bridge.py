@@ -3,9 +3,9 @@
 ``ZenohBridge.publish(topic, payload)`` rate-limits per topic, appends to a bounded queue (oldest dropped
 and counted) and returns; a worker thread encodes JSON and puts on ``sitl/<vehicle>/<topic>``. The bridge
 also holds the liveliness token ``sitl/<vehicle>`` and the queryables ``sitl/<vehicle>/snapshot`` (and
-``…/params`` when given a callback), answered on zenoh's threads from a reply rebuilt at most every
-:data:`QUERY_REFRESH_S` (a query flood costs the loop nothing measurable). Key space, payloads and deployment:
-docs/zenoh.md.
+``…/params`` when given a callback), answered by a thread of their own, at most :data:`QUERY_RATE_HZ` per
+second each (a flood beyond is dropped inside zenoh), from a reply rebuilt at most every :data:`QUERY_REFRESH_S`.
+Key space, payloads and deployment: docs/zenoh.md.
 
 Session (see :func:`build_zenoh_config`): by default a peer LISTENING on tcp/127.0.0.1:7447 with multicast
 scouting off, so a client connecting there sees the data with no router. With ``connect`` endpoints, a json5
@@ -41,6 +41,9 @@ CONNECT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_
 EARLY_S = 0.5e-3  # rate-gate tolerance for early samples, s (well under a 100 Hz tick)
 _RESERVED_SNAPSHOT_KEYS = frozenset({"schema", "t", "vehicle", "topics", "bridge"})
 QUERY_REFRESH_S = 0.1  # a queryable's reply is rebuilt at most this often; queries in between get the last one
+QUERY_RATE_HZ = 50.0  # queries answered per second per queryable, at most (a monitor asks 1-2 a second)
+QUERY_BACKLOG = 8  # queries waiting per queryable; zenoh drops the oldest beyond (never reaching Python)
+QUERY_IDLE_S = 0.01  # how often the query thread looks for queries when there were none
 
 
 def build_zenoh_config(params: ZenohParams, environ: Mapping[str, str] | None = None,
@@ -160,7 +163,6 @@ class ZenohBridge:
         self._counts = dict.fromkeys(("published", "throttled", "dropped", "sent", "errors", "queue_max",
                                       "queries", "query_builds"), 0)
         self._replies: dict[str, tuple[float, bytes]] = {}  # key -> (built at, encoded reply)
-        self._reply_lock = threading.Lock()
         self._inflight = 0
         self._closing = False
         self._closed = False
@@ -170,13 +172,16 @@ class ZenohBridge:
         self._failed_topics: set[str] = set()
         self.session = self._open(environ)
         self._token = self.session.liveliness().declare_token(self.prefix)
-        self._queryables = [self.session.declare_queryable(
-            f"{self.prefix}/snapshot", lambda q: self._reply(q, f"{self.prefix}/snapshot", self.snapshot))]
-        if parameters is not None:
-            self._queryables.append(self.session.declare_queryable(
-                f"{self.prefix}/params", lambda q: self._reply(q, f"{self.prefix}/params", self._params)))
+        served = [("snapshot", self.snapshot)] + ([("params", self._params)] if parameters is not None else [])
+        self._served = [(self.session.declare_queryable(f"{self.prefix}/{name}",
+                                                        zenoh.handlers.RingChannel(QUERY_BACKLOG)),
+                         f"{self.prefix}/{name}", build) for name, build in served]
+        self._queryables = [q for q, _, _ in self._served]
         self._worker = threading.Thread(target=self._run, name=f"zenoh-bridge-{self.vehicle}", daemon=True)
         self._worker.start()
+        self._query_worker = threading.Thread(target=self._serve_queries, name=f"zenoh-queries-{self.vehicle}",
+                                              daemon=True)
+        self._query_worker.start()
 
     def describe(self) -> str:
         """One line for the log: the key space and how the session is reached."""
@@ -307,16 +312,33 @@ class ZenohBridge:
     def _reply_bytes(self, key: str, build: Callable[[], Mapping[str, Any]]) -> bytes:
         """The encoded reply for ``key``: rebuilt at most every :data:`QUERY_REFRESH_S`, so a query flood costs
         the process (and the control loop beside it, which shares the interpreter) a bounded amount of work."""
-        with self._reply_lock:  # one build at a time; queries meanwhile wait for it and share it
-            self._counts["queries"] += 1
-            now = time.monotonic()
-            cached = self._replies.get(key)
-            if cached is not None and now - cached[0] < QUERY_REFRESH_S:
-                return cached[1]
-            data = encode_json(build())
-            self._counts["query_builds"] += 1
-            self._replies[key] = (now, data)
-            return data
+        self._counts["queries"] += 1
+        now = time.monotonic()
+        cached = self._replies.get(key)
+        if cached is not None and now - cached[0] < QUERY_REFRESH_S:
+            return cached[1]
+        data = encode_json(build())
+        self._counts["query_builds"] += 1
+        self._replies[key] = (now, data)
+        return data
+
+    def _serve_queries(self) -> None:
+        """The queries' own thread: takes at most one query per queryable from its ring (zenoh keeps
+        :data:`QUERY_BACKLOG` and drops the oldest unanswered beyond, without the interpreter), answers it, and
+        comes back at most :data:`QUERY_RATE_HZ` times a second: a flood of any rate costs a bounded amount of
+        work, off the control path."""
+        while not self._closing:
+            served = False
+            for queryable, key, build in self._served:
+                try:
+                    query = queryable.try_recv()
+                except Exception:  # the session is going away
+                    return
+                if query is not None:
+                    self._reply(query, key, build)
+                    query.drop()  # the reply is final now, not when the object is collected
+                    served = True
+            time.sleep(1.0 / QUERY_RATE_HZ if served else QUERY_IDLE_S)
 
     def _reply(self, query: zenoh.Query, key: str, build: Callable[[], Mapping[str, Any]]) -> None:
         try:
@@ -337,6 +359,7 @@ class ZenohBridge:
             self._closing = True
             self._cond.notify_all()
         self._worker.join(timeout_s)
+        self._query_worker.join(timeout_s)  # out of the rings before they are undeclared
         self._closed = True
         for entity in (*self._queryables, *self._publishers.values(), self._token):
             try:

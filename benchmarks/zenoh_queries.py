@@ -5,13 +5,15 @@
 Flies the paper scenario in free-running real time (``sitl latency``'s clock: a tick whose reply misses its
 deadline is a miss, counted by the plant) with Zenoh telemetry on, for ``--duration`` s. In the second half a
 client asks ``sitl/1/snapshot`` and ``sitl/1/params`` (alternately) at ``--rate`` queries per second. Prints
-the deadline misses of the quiet half and of the flooded half, and the replies received. Opens Zenoh's port
+the deadline misses, the round trip and the autopilot process's CPU use (all its threads, from /proc) of the
+quiet half and of the flooded half, and the replies received. Opens Zenoh's port
 7447: run it in a network namespace of its own. The machine is shared: compare figures of one sitting.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import threading
 import time
@@ -23,6 +25,9 @@ import zenoh
 from autopilot.timing import distribution
 from gcs_tools.flightlogs import read_csv
 from gcs_tools.launch import TwoProcessFlight
+
+
+QUIET_FROM_S = 2.0  # the quiet half's figures start here (after start-up)
 
 
 def flood(rate_hz: float, start_s: float, stop: threading.Event, counts: dict) -> None:
@@ -60,6 +65,12 @@ def run(out: Path, duration_s: float, rate_hz: float) -> dict:
     if rate_hz > 0:
         thread.start()
     try:
+        time.sleep(QUIET_FROM_S)  # start-up (imports, first ticks) is not the loop's cost
+        cpu = [_cpu_s(flight.autopilot.pid)]
+        time.sleep(max(0.0, half_s - QUIET_FROM_S - 0.2))
+        cpu.append(_cpu_s(flight.autopilot.pid))  # the quiet half
+        time.sleep(half_s - 0.6)
+        cpu.append(_cpu_s(flight.autopilot.pid))  # the flooded half, to just before the end
         flight.wait()
     finally:
         stop.set()
@@ -69,11 +80,20 @@ def run(out: Path, duration_s: float, rate_hz: float) -> dict:
     plant = read_csv(out / "plant_timing.csv")
     t_s = plant["t_us"] * 1e-6
     miss = np.nan_to_num(plant["deadline_miss"]).astype(bool)
-    quiet, flooded = t_s < half_s, t_s >= half_s + 0.5  # the flood starts on the wall clock, ~at half time
+    quiet = (t_s >= QUIET_FROM_S) & (t_s < half_s)
+    flooded = t_s >= half_s + 0.5  # the flood starts on the wall clock, ~at half time
     rtt_ms = plant["rtt_us"] * 1e-3
     return {"quiet_misses": int(miss[quiet].sum()), "quiet_ticks": int(quiet.sum()),
             "flood_misses": int(miss[flooded].sum()), "flood_ticks": int(flooded.sum()),
-            "quiet_rtt_ms": distribution(rtt_ms[quiet]), "flood_rtt_ms": distribution(rtt_ms[flooded]), **counts}
+            "quiet_rtt_ms": distribution(rtt_ms[quiet]), "flood_rtt_ms": distribution(rtt_ms[flooded]),
+            "quiet_cpu_pct": 100 * (cpu[1] - cpu[0]) / (half_s - QUIET_FROM_S - 0.2),
+            "flood_cpu_pct": 100 * (cpu[2] - cpu[1]) / (half_s - 0.6), **counts}
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (all its threads)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{args.rate:g} queries/s half {r['flood_misses']} misses / {r['flood_ticks']} ticks; "
               f"queries sent {r['sent']}, replies {r['ok']} ok, {r['err']} errors; round trip p99/max ms quiet "
               f"{r['quiet_rtt_ms']['p99']:.2f}/{r['quiet_rtt_ms']['max']:.2f}, flooded "
-              f"{r['flood_rtt_ms']['p99']:.2f}/{r['flood_rtt_ms']['max']:.2f}", flush=True)
+              f"{r['flood_rtt_ms']['p99']:.2f}/{r['flood_rtt_ms']['max']:.2f}; autopilot CPU quiet "
+              f"{r['quiet_cpu_pct']:.1f} %, flooded {r['flood_cpu_pct']:.1f} %", flush=True)
     return 0
 
 

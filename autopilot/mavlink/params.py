@@ -618,7 +618,8 @@ class ParamService:
     The list goes out paced at ``list_rate_hz`` values per second (token bucket, bursts of at most
     ``burst``), to the requesting peer; a new request from the same peer restarts it. Writes are echoed
     to every ground station (broadcast) with the value now held: the new one, or the unchanged one when
-    refused (NaN, out of range, wrong type, config validation, vetoed). Unknown ids are ignored (stable
+    refused (NaN, out of range, wrong type, config validation, flight-critical while armed, vetoed; a refusal
+    also broadcasts a STATUSTEXT with its reason). Unknown ids are ignored (stable
     spec: no PARAM_VALUE exists to send; PARAM_ERROR is still work-in-progress) and counted. Writes are
     handled at most ``max_set_rate_hz`` per second (beyond: dropped and counted, the sender retries), so a
     flood cannot stall the loop. An accepted write is acknowledged only once it is on disk: :meth:`poll` hands

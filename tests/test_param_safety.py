@@ -331,3 +331,25 @@ def test_flight_critical_parameter_writes_are_refused_over_mavlink_while_armed(a
         assert _command(g, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0) == M.MAV_RESULT_ACCEPTED
     assert set_param(g, "NOM_MASS", 1.8).param_value == pytest.approx(1.8)  # disarmed: accepted
     assert set_param(g, "NOM_MASS", 1.75).param_value == pytest.approx(1.75)
+
+
+def test_a_file_that_cannot_be_written_warns_once_and_the_write_is_still_applied_and_acknowledged(tmp_path):
+    from autopilot.mavlink.params import ParamService
+    from mavharness import make_encoder
+
+    (tmp_path / "not_a_dir").write_text("a file where the directory should be")
+    store = ParamStore(path=tmp_path / "not_a_dir" / "params.json")
+    sent = []
+    service = ParamService(lambda m, p: sent.append(m), make_encoder(), store)
+    mav = make_encoder(255, 190)
+    for k, value in enumerate((1.8, 1.9, 2.0)):
+        msg = mav.param_set_encode(1, 1, b"NOM_MASS", value, REAL32)
+        msg._header = M.MAVLink_header(msg.id, srcSystem=255, srcComponent=190)
+        service.handle(msg, ("127.0.0.1", 9), float(k))
+        service.poll(float(k))
+        assert store.file.flush()
+        service.poll(float(k) + 0.001)
+    assert [m.param_value for m in sent] == pytest.approx([1.8, 1.9, 2.0]) and store.get("NOM_MASS") == 2.0
+    assert sum("could not save" in w for w in store.warnings) == 1, store.warnings  # once, not per write
+    assert len(store.warnings) == 2 and "cannot read" in store.warnings[0]  # (at start: the path is no file)
+    store.close()

@@ -1,12 +1,14 @@
 """A Zenoh query flood against the control loop (issue 11): deadline misses with and without it.
 
-    python -m benchmarks.zenoh_queries [--duration S] [--rate HZ] [--repeat N] [--out DIR]
+    python -m benchmarks.zenoh_queries [--duration S] [--rate HZ] [--repeat N] [--out DIR] [--param-sets]
+                                       [--rt-priority N]
 
 Flies the paper scenario in free-running real time (``sitl latency``'s clock: a tick whose reply misses its
 deadline is a miss, counted by the plant) with Zenoh telemetry on, for ``--duration`` s. In the second half a
 client asks ``sitl/1/snapshot`` and ``sitl/1/params`` (alternately) at ``--rate`` queries per second. Prints
 the deadline misses, the round trip and the autopilot process's CPU use (all its threads, from /proc) of the
-quiet half and of the flooded half, and the replies received. Opens Zenoh's port
+quiet half and of the flooded half, and the replies received. ``--param-sets``: a PARAM_SET flood over the GCS
+link instead (each accepted write saved, write + fsync + rename, before its PARAM_VALUE), replies = echoes. Opens Zenoh's port
 7447: run it in a network namespace of its own. The machine is shared: compare figures of one sitting.
 """
 
@@ -14,6 +16,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
+import select
+import socket
 import tempfile
 import threading
 import time
@@ -54,14 +59,42 @@ def flood(rate_hz: float, start_s: float, stop: threading.Event, counts: dict) -
         session.close()
 
 
-def run(out: Path, duration_s: float, rate_hz: float) -> dict:
+def param_flood(rate_hz: float, start_s: float, stop: threading.Event, counts: dict, port: int) -> None:
+    """PARAM_SETs of MPC_XY_CRUISE (alternating values) at ``rate_hz``; each echo (PARAM_VALUE) counted."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    mav, parser = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190), mavlink2.MAVLink(None)
+    parser.robust_parsing = True
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        time.sleep(max(0.0, start_s - time.monotonic()))
+        t0, k = time.monotonic(), 0
+        while not stop.is_set():
+            msg = mav.param_set_encode(1, 1, b"MPC_XY_CRUISE", 4.0 + 0.5 * (k % 2), mavlink2.MAV_PARAM_TYPE_REAL32)
+            sock.sendto(msg.pack(mav), ("127.0.0.1", port))
+            counts["sent"] += 1
+            k += 1
+            while (left := t0 + k / rate_hz - time.monotonic()) > 0:
+                if select.select([sock], [], [], left)[0]:
+                    msgs = parser.parse_buffer(sock.recv(65535)) or []
+                    counts["ok"] += sum(m.get_type() == "PARAM_VALUE" for m in msgs)
+
+
+def run(out: Path, duration_s: float, rate_hz: float, kind: str = "queries", rt_priority: int = 0) -> dict:
     flight = TwoProcessFlight(out, scenario="paper", duration_s=duration_s, realtime=True, zenoh=True, gcs=True,
-                              autopilot_overrides={"gcs": {"listen_port": 0, "outputs": [], "param_file": ""}})
+                              rt_priority=rt_priority,
+                              autopilot_overrides={"gcs": {"listen_port": 0, "outputs": [],
+                                                           "param_file": str(out.resolve() / "params.json")}})
     counts = {"sent": 0, "ok": 0, "err": 0}
     stop = threading.Event()
     flight.start()
     half_s = duration_s / 2.0
-    thread = threading.Thread(target=flood, args=(rate_hz, time.monotonic() + half_s, stop, counts), daemon=True)
+    if kind == "queries":
+        thread = threading.Thread(target=flood, args=(rate_hz, time.monotonic() + half_s, stop, counts), daemon=True)
+    else:
+        port = int(re.search(r"GCS link: listening on [\d.]+:(\d+)", flight.artifacts.autopilot_log.read_text()).group(1))
+        thread = threading.Thread(target=param_flood, args=(rate_hz, time.monotonic() + half_s, stop, counts, port),
+                                  daemon=True)
     if rate_hz > 0:
         thread.start()
     try:
@@ -101,13 +134,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=20.0, metavar="S")
     p.add_argument("--rate", type=float, default=150.0, metavar="HZ", help="queries per second (0: none)")
     p.add_argument("--repeat", type=int, default=1)
+    p.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="both control loops at SCHED_FIFO N (other processes' load out of the figures)")
+    p.add_argument("--param-sets", action="store_true",
+                   help="flood PARAM_SETs over the GCS link instead (each saved: write + fsync before its echo)")
     p.add_argument("--out", metavar="DIR", help="keep the flights' logs here")
     args = p.parse_args(argv)
     base = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="zenoh_queries_"))
     for i in range(args.repeat):
-        r = run(base / f"run{i}", args.duration, args.rate)
+        r = run(base / f"run{i}", args.duration, args.rate, "param_sets" if args.param_sets else "queries",
+                args.rt_priority)
         print(f"run {i}: quiet half {r['quiet_misses']} misses / {r['quiet_ticks']} ticks; "
-              f"{args.rate:g} queries/s half {r['flood_misses']} misses / {r['flood_ticks']} ticks; "
+              f"{args.rate:g} {'PARAM_SETs' if args.param_sets else 'queries'}/s half {r['flood_misses']} misses / {r['flood_ticks']} ticks; "
               f"queries sent {r['sent']}, replies {r['ok']} ok, {r['err']} errors; round trip p99/max ms quiet "
               f"{r['quiet_rtt_ms']['p99']:.2f}/{r['quiet_rtt_ms']['max']:.2f}, flooded "
               f"{r['flood_rtt_ms']['p99']:.2f}/{r['flood_rtt_ms']['max']:.2f}; autopilot CPU quiet "

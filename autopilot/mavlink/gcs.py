@@ -31,7 +31,7 @@ from autopilot.mavlink.missions import MissionService
 from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
 from autopilot.mavlink.setpoints import SetpointService
-from autopilot.mavlink.statustext import StatusTextLimiter
+from autopilot.mavlink.statustext import StatusTextLimiter, statustext
 from autopilot.mavlink.telemetry import TelemetryService
 from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, parse_host_port,
                                       resolve_ipv4)
@@ -170,7 +170,7 @@ class GcsLink(MavlinkSocket):
         """The STATUSTEXT held back by the rate limit, one summary per cause when due (and a log line)."""
         for severity, text in self.statustext_limit.reports(now_s):
             self._log(f"STATUSTEXT rate limit: {text}")
-            self._send(self.mav.statustext_encode(severity, text.encode("utf-8", "replace")[:50]), None)
+            self._send(statustext(self.mav, severity, text), None)
 
     def expire(self, now_s: float) -> None:
         """Forget peers silent for ``peer_timeout_s`` (outputs always stay)."""

@@ -20,6 +20,7 @@ from typing import Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.service import Peer, SendFn, addressed_to_us
+from autopilot.mavlink.statustext import statustext
 from autopilot.vehicle.mission import (GLOBAL_FRAMES, NAN, Mission, MissionExecutor, MissionItem, MissionResult,
                                        validate_item, validate_mission)
 
@@ -139,7 +140,7 @@ class MissionService:
             self.announce_progress()
         else:
             text = f"Mission: cannot set current item {seq} ({len(self.mission)} items)"
-            self._send(self.mav.statustext_encode(mavlink2.MAV_SEVERITY_WARNING, text.encode()[:50]), None)
+            self._send(statustext(self.mav, mavlink2.MAV_SEVERITY_WARNING, text), None)
         return ok
 
     # -- protocol --------------------------------------------------------------------------------

@@ -26,6 +26,7 @@ from autopilot.config import CONTROLLER_NAMES, AutopilotConfig
 from autopilot.control.types import CHANNELS
 from autopilot.mavlink.param_file import ParamFile
 from autopilot.mavlink.service import Peer, SendFn, addressed_to_us
+from autopilot.mavlink.statustext import statustext
 from sitl_common.config import ConfigError, from_dict, to_dict
 
 log = logging.getLogger(__name__)
@@ -693,8 +694,7 @@ class ParamService:
         if not result.accepted:
             self.last_refusal = result.reason
             log.info("PARAM_SET refused: %s", result.reason)
-            self._send(self.mav.statustext_encode(mavlink2.MAV_SEVERITY_WARNING,
-                                                  result.reason.encode("utf-8", "replace")[:50]), None)
+            self._send(statustext(self.mav, mavlink2.MAV_SEVERITY_WARNING, result.reason), None)
         if self.store.saved_version < self.store.version:  # acknowledged once on disk (from poll)
             self._acks.append((self.store.version, index))
         else:

@@ -16,6 +16,11 @@ from dataclasses import dataclass
 _DIGITS = re.compile(r"\d+")
 
 
+def statustext(mav, severity: int, text: str):
+    """A STATUSTEXT message: ``text`` as UTF-8, cut to the field's 50 bytes."""
+    return mav.statustext_encode(int(severity), text.encode("utf-8", "replace")[:50], 0, 0)
+
+
 @dataclass
 class _Cause:
     tokens: float
@@ -82,4 +87,4 @@ def _summary(c: _Cause) -> str:
     return f"{c.held} more: {c.last_text}"
 
 
-__all__ = ["StatusTextLimiter"]
+__all__ = ["StatusTextLimiter", "statustext"]

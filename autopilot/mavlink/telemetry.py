@@ -28,6 +28,7 @@ from autopilot.config import GcsRates
 from autopilot.guidance.geo import ned_to_geodetic
 from autopilot.mavlink.commands import CommandOutcome, CommandRequest, CommandService
 from autopilot.mavlink.service import PROTOCOL_CAPABILITIES, SYSTEM_ID, Peer, SendFn
+from autopilot.mavlink.statustext import statustext
 from autopilot.telemetry.schema import quaternion_wxyz
 from autopilot.vehicle.modes import FlightMode, base_mode
 from autopilot.vehicle.vehicle import GpsFix, VehicleSnapshot
@@ -311,10 +312,6 @@ def wind_cov(mav, snap: VehicleSnapshot):
                                    math.nan, math.nan)
     return mav.wind_cov_encode(int(snap.t_s * 1e6), float(w[0]), float(w[1]), float(w[2]),
                                snap.wind_std_horizontal_mps, snap.wind_std_vertical_mps, alt, math.nan, math.nan)
-
-
-def statustext(mav, severity: int, text: str):
-    return mav.statustext_encode(int(severity), text.encode("utf-8", "replace")[:50], 0, 0)
 
 
 def flight_sw_version() -> int:

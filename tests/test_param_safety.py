@@ -61,7 +61,7 @@ def test_any_file_content_gives_warning_lines_or_defaults_never_an_exception(tmp
     assert store.set("MPC_XY_CRUISE", 4.0).accepted  # the first save keeps the file aside, byte for byte
     assert (tmp_path / "params.json.bad").read_bytes() == content
     assert read_values(path)[0] == {"MPC_XY_CRUISE": 4.0}
-    assert sum("kept as params.json.bad" in w for w in store.warnings) == 1
+    assert sum("kept as params.json.bad" in w for w in store.warnings) == 1  # said once
     assert sorted(p.name for p in tmp_path.iterdir()) == ["params.json", "params.json.bad"]  # no temp file
     store.close()
 
@@ -245,7 +245,8 @@ def killed(tmp_path_factory):
 def test_a_corrupt_file_starts_the_autopilot_with_one_warning_line_and_is_kept_aside(killed):
     log = killed["a_log"]
     assert "Traceback" not in log and "nested too deeply" in log
-    assert sum("parameters:" in line for line in log.splitlines()) == 2, log  # ignored; kept aside
+    lines = [line for line in log.splitlines() if "parameters:" in line]
+    assert len(lines) == 1 and "kept as params.json.bad" in lines[0], log  # one line: ignored, kept aside
     assert (killed["params"].parent / "params.json.bad").read_bytes() == killed["corrupt"]
 
 

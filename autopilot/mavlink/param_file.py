@@ -70,6 +70,7 @@ class ParamFile:
         self.path = Path(path)
         self._warn = warn
         self._keep_aside = ""  # why the file on disk goes to <file>.bad before it is first overwritten
+        self._aside_announced = False
         self._cond = threading.Condition()
         self._pending: tuple[int, dict] | None = None
         self._submitted = 0
@@ -90,14 +91,16 @@ class ParamFile:
         self._remove_temp_files()
         values, why = read_values(self.path)
         if values is None:
-            self._warn(f"{self.path}: ignored, {why}")
-            self.keep_aside(why)
+            self._warn(f"{self.path}: ignored, {why}; kept as {self.bad_path.name} before it is overwritten")
+            self.keep_aside(why, announced=True)
             return {}
         return values
 
-    def keep_aside(self, why: str) -> None:
-        """Move the file on disk to ``<file>.bad`` before it is next overwritten (some of it was not applied)."""
-        self._keep_aside = self._keep_aside or why
+    def keep_aside(self, why: str, *, announced: bool = False) -> None:
+        """Move the file on disk to ``<file>.bad`` before it is next overwritten (some of it was not applied);
+        ``announced``: a warning said so already (the move itself then adds no line)."""
+        if not self._keep_aside:
+            self._keep_aside, self._aside_announced = why, announced
 
     def _temp_prefix(self) -> str:
         return f".{self.path.name}."
@@ -141,7 +144,8 @@ class ParamFile:
             try:
                 os.replace(self.path, self.bad_path)
                 self.counters["kept_aside"] += 1
-                self._warn(f"{self.path}: previous file kept as {self.bad_path.name} ({self._keep_aside})")
+                if not self._aside_announced:
+                    self._warn(f"{self.path}: previous file kept as {self.bad_path.name} ({self._keep_aside})")
             except FileNotFoundError:
                 pass
             self._keep_aside = ""

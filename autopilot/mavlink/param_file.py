@@ -124,10 +124,11 @@ class ParamFile:
         t0 = time.perf_counter()
         try:
             self._write(values)
-        except OSError as exc:
+        except Exception as exc:  # OSError (full disk, read-only, no directory); anything else must not stop us
             self.counters["failures"] += 1
             if not self._failing:
-                self._warn(f"{self.path}: could not save ({exc.strerror or exc}); values applied for this run only")
+                why = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+                self._warn(f"{self.path}: could not save ({why}); values applied for this run only")
             self._failing = True
             return False
         self.write_ms.append((time.perf_counter() - t0) * 1e3)

@@ -50,9 +50,8 @@ class AutopilotApp:
         if config.gcs.enabled:  # saved parameters apply on top of defaults < TOML < environment < flags
             from autopilot.mavlink.params import ParamStore
 
-            self.store = ParamStore(config, config.gcs.param_file or None)
-            for warning in self.store.warnings:
-                log(f"warning: parameters: {warning}")
+            self.store = ParamStore(config, config.gcs.param_file or None,
+                                    warn=lambda text: log(f"warning: parameters: {text}"))
             config = self.store.config
         self.config = config
         hil = config.hil
@@ -201,6 +200,7 @@ class AutopilotApp:
             g = self.gcs
             out["gcs"] = {**g.link.stats(), "unrouted": dict(self.gcs_router.unrouted),
                           "service_errors": self.gcs_router.service_errors, "params": dict(g.params.counters),
+                          "param_file": g.store.file.stats() if g.store.file is not None else None,
                           "missions": dict(g.missions.counters), "commands": dict(g.commands.counters),
                           "telemetry": dict(g.telemetry.counters)}
         v = self.core.vehicle

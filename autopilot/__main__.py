@@ -2,7 +2,7 @@
 
     autopilot [--config FILE] [--plant HOST:PORT] [--bind HOST:PORT] [--scenario {none,paper}]
               [--controller NAME] [--log-dir DIR] [--seed N]
-              [--gcs-port N] [--gcs-output HOST:PORT ...] [--params FILE] [--no-gcs]
+              [--gcs-port N] [--gcs-output HOST:PORT ...] [--params FILE] [--signing-key FILE] [--no-gcs]
               [--zenoh-connect ENDPOINT] [--zenoh-listen ENDPOINT] [--zenoh-config FILE] [--zenoh-vehicle ID]
               [--no-zenoh] [--rt-priority N]
 
@@ -52,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="send telemetry here (repeatable; default 127.0.0.1:14550 and 127.0.0.1:14540)")
     g.add_argument("--params", metavar="FILE", help="parameter file, saved on PARAM_SET and loaded at start "
                                                     "(default: none, values live only in this run)")
+    g.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing key file (a passphrase or 64 hex digits; docs/security.md): sign what "
+                        "is sent, refuse unsigned input (env AUTOPILOT_GCS__SIGNING_KEY_FILE)")
     g.add_argument("--no-gcs", action="store_true", help="no GCS link")
     p.add_argument("--rt-priority", type=rt_priority_arg, default=0, metavar="N",
                    help="run the control loop at SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE, else a "
@@ -86,6 +89,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict:
     put("gcs", "listen_port", args.gcs_port)
     put("gcs", "outputs", args.gcs_output)
     put("gcs", "param_file", args.params)
+    put("gcs", "signing_key_file", args.signing_key)
     if args.no_gcs:
         put("gcs", "enabled", False)
     tree.update(zenoh_overrides(args))

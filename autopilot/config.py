@@ -375,13 +375,16 @@ class GcsParams:
     """Ground-station link (autopilot/mavlink/gcs.py): one UDP socket, PX4 SITL's ports by default."""
 
     enabled: bool = True
-    listen_host: str = "0.0.0.0"
+    listen_host: str = "127.0.0.1"  # loopback unless configured (compose: 0.0.0.0); docs/security.md
     listen_port: int = 18570  # PX4 SITL's GCS-link port; 0 = any free port; in use: any free port, warned
     outputs: tuple[str, ...] = ("127.0.0.1:14550", "127.0.0.1:14540")  # QGroundControl, MAVSDK/APIs
     max_peers: int = 8  # ground stations that spoke first, answered and sent telemetry
     peer_timeout_s: float = 10.0  # a peer silent this long is forgotten (outputs are always kept)
     rx_budget: int = 16  # datagrams handled per loop turn (bounds how long a flood can delay a HIL reply)
     param_file: str = ""  # accepted PARAM_SETs saved here and reloaded at start; empty: not saved (sitl up saves)
+    #: MAVLink 2 signing key file (a passphrase or 64 hex digits; docs/security.md): set → frames signed, unsigned
+    #: ones refused; empty: no key until a SETUP_SIGNING from loopback installs one (kept in memory)
+    signing_key_file: str = ""
     rates: GcsRates = field(default_factory=GcsRates)
 
     def validate(self) -> None:

@@ -19,6 +19,7 @@ from typing import Iterable, Sequence
 from autopilot.mavlink.missions import item_from_message, item_message
 from autopilot.vehicle.mission import MavCmd, MissionItem, MissionResult, MissionState, validate_mission
 from gcs_tools.planfiles import Plan, PlanError, read_plan_file, write_plan_file
+from gcs_tools.signing import add_signing_argument, setup_signing, signing_key
 
 DEFAULT_CONNECT = "udpin:0.0.0.0:14550"
 GCS_SYSTEM_ID, GCS_COMPONENT_ID = 255, 190  # as QGroundControl
@@ -32,9 +33,13 @@ class VehicleError(RuntimeError):
 
 
 class Link:
-    """A pymavlink connection to one vehicle that keeps sending our HEARTBEAT at 1 Hz while it waits."""
+    """A pymavlink connection to one vehicle that keeps sending our HEARTBEAT at 1 Hz while it waits, signed
+    with ``signing_key`` when one is given (:mod:`gcs_tools.signing`).
 
-    def __init__(self, connect: str, wait_s: float, system_id: int | None = None):
+    The HEARTBEAT's type is MAV_TYPE_ONBOARD_CONTROLLER, not GCS: a ``sitl`` command comes and goes, and the
+    vehicle's datalink failsafe watches only ground stations (type GCS), as PX4's does (docs/security.md)."""
+
+    def __init__(self, connect: str, wait_s: float, system_id: int | None = None, signing_key: bytes | None = None):
         os.environ.setdefault("MAVLINK20", "1")  # the autopilot speaks MAVLink 2 only
         from pymavlink import mavutil
 
@@ -45,6 +50,7 @@ class Link:
                                                    source_component=GCS_COMPONENT_ID, dialect="common")
         except (OSError, ValueError) as exc:
             raise VehicleError(f"cannot open {connect}: {exc}") from None
+        setup_signing(self.conn, signing_key)
         self.mav = self.conn.mav
         self._next_heartbeat = 0.0
         self.target = self._wait_vehicle(wait_s, system_id)
@@ -54,7 +60,8 @@ class Link:
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + 1.0
             ml = self.mavutil.mavlink
-            self.mav.heartbeat_send(ml.MAV_TYPE_GCS, ml.MAV_AUTOPILOT_INVALID, 0, 0, ml.MAV_STATE_ACTIVE)
+            self.mav.heartbeat_send(ml.MAV_TYPE_ONBOARD_CONTROLLER, ml.MAV_AUTOPILOT_INVALID, 0, 0,
+                                    ml.MAV_STATE_ACTIVE)
 
     def _wait_vehicle(self, wait_s: float, system_id: int | None) -> tuple[int, int]:
         deadline = time.monotonic() + wait_s
@@ -301,7 +308,7 @@ def run(args) -> int:
     try:
         if args.mission_command in ("upload", "run"):
             read_plan_file(args.file)  # a bad file fails before any waiting for a vehicle
-        link = Link(args.connect, args.timeout, args.sysid)
+        link = Link(args.connect, args.timeout, args.sysid, signing_key(args))
         return COMMANDS[args.mission_command](args, link)
     except PlanError as exc:
         print(f"sitl mission: error: {exc}", file=sys.stderr)
@@ -324,6 +331,7 @@ def register(sub) -> None:
     common.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="wait this long for the vehicle's HEARTBEAT (default 10)")
     common.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: the first heard)")
+    add_signing_argument(common)
     msub = p.add_subparsers(dest="mission_command", metavar="ACTION")
     msub.required = True
     up = msub.add_parser("upload", parents=[common], help="upload a .plan or .waypoints file",

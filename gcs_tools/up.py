@@ -31,6 +31,7 @@ from gcs_tools.configs import autopilot_config, flags, plant_config
 from gcs_tools.launch import (AUTOPILOT_READY, PLANT_READY, FlightError, process_error, spawn_logged, terminate,
                               toml_dumps, wait_ready)
 from gcs_tools.session import format_session_summary, session_summary
+from gcs_tools.signing import add_signing_argument, signing_key_file
 from sitl_common.config import to_dict
 from sitl_plant.config import PlantConfig
 
@@ -53,7 +54,8 @@ def resolve(args) -> tuple[PlantConfig, AutopilotConfig]:
     autopilot = autopilot_config(args.autopilot_config, defaults={"gcs": {"param_file": "autopilot_params.json"}},
                                  overrides=flags(**{"controller.name": args.controller,
                                                     "gcs.listen_port": args.gcs_port, "gcs.outputs": args.gcs_output,
-                                                    "gcs.param_file": args.params}))
+                                                    "gcs.param_file": args.params,
+                                                    "gcs.signing_key_file": signing_key_file(args)}))
     return plant, autopilot
 
 
@@ -78,6 +80,8 @@ def autopilot_args(args, autopilot: AutopilotConfig, seed: int, plant_port: int,
         out += ["--zenoh-listen", endpoint]
     if args.autopilot_config:
         out += ["--config", str(Path(args.autopilot_config).resolve())]
+    if gcs.signing_key_file:
+        out += ["--signing-key", str(Path(gcs.signing_key_file).resolve())]
     return out
 
 
@@ -173,6 +177,7 @@ def register(sub) -> None:
                    help="controller (default: the autopilot configuration's controller.name, fxteso-asmc)")
     p.add_argument("--params", metavar="FILE", default=None,
                    help="autopilot parameter file, saved on PARAM_SET and reloaded (default ./autopilot_params.json)")
+    add_signing_argument(p)
     p.add_argument("--zenoh-connect", metavar="ENDPOINT", action="append",
                    help="join a zenoh router (default: the autopilot listens on tcp/127.0.0.1:7447 itself)")
     p.add_argument("--zenoh-listen", metavar="ENDPOINT", action="append",

@@ -15,6 +15,7 @@ import time
 from autopilot.vehicle.commander import FORCE_MAGIC
 from autopilot.vehicle.modes import SELECTABLE_MODES, decode_custom_mode, mode_from_name
 from gcs_tools.mission_cmd import DEFAULT_CONNECT, Link, VehicleError, _command
+from gcs_tools.signing import add_signing_argument, signing_key
 
 COMMON = """\
 --connect as in `sitl mission`: by default udpin:0.0.0.0:14550 listens where the autopilot sends its
@@ -169,7 +170,7 @@ def run(args) -> int:
               file=sys.stderr)
         return 2
     try:
-        link = Link(args.connect, args.timeout, args.sysid)
+        link = Link(args.connect, args.timeout, args.sysid, signing_key(args))
     except VehicleError as exc:
         print(f"sitl {name}: error: {exc}", file=sys.stderr)
         return 1
@@ -189,6 +190,7 @@ def register(sub) -> None:
     common.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="wait this long for the vehicle's HEARTBEAT (default 10)")
     common.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: the first heard)")
+    add_signing_argument(common)
     waiting = argparse.ArgumentParser(add_help=False)
     waiting.add_argument("--wait", action="store_true", help="follow the vehicle until the action is done")
     waiting.add_argument("--max-time", type=float, default=300.0, metavar="S", help="give up waiting after S")

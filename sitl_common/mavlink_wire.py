@@ -11,10 +11,10 @@ prefers), several times faster than pymavlink's byte-wise ``MAVLink.parse_buffer
   :meth:`~DatagramDecoder.decode` gives ordinary pymavlink message objects of the common dialect, built
   directly. Unusable frames are dropped and counted per kind (:data:`DROP_KINDS`), the first of each kind
   reported once through ``on_first_drop(kind, detail)``.
-- :class:`FrameEncoder` — unsigned MAVLink 2 frames, byte for byte what pymavlink's ``pack()`` produces
+- :class:`FrameEncoder` — MAVLink 2 frames, byte for byte what pymavlink's ``pack()`` produces
   (trailing zero bytes of the payload trimmed, at least one kept): :meth:`~FrameEncoder.frame` from the
   payload values in wire order (the fast path for a process's own messages), :meth:`~FrameEncoder.pack`
-  from a pymavlink message object.
+  from a pymavlink message object; signed (:mod:`sitl_common.mavlink_signing`) once its ``signing`` has a key.
 - :class:`TlogWriter` — pymavlink's ``mavlogfile`` format (8-byte big-endian wall-clock µs + raw frame); a
   write error disables it with one warning line (:mod:`sitl_common.logfile`), it never raises.
 - :class:`MavlinkSocket` — a non-blocking UDP socket drained in bounded bursts; everything valid that
@@ -35,6 +35,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_common.logfile import LogFile
+from sitl_common.mavlink_signing import SIGNATURE_LEN, Signing
 
 try:  # pymavlink itself prefers fastcrc when installed
     from fastcrc.crc16 import mcrf4xx as _mcrf4xx
@@ -44,7 +45,7 @@ except ImportError:  # pragma: no cover - slow but correct fallback
 MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
 HEADER_V2 = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes)
-SIGNATURE_LEN = 13
+
 IFLAG_SIGNED = 0x01
 
 #: Why a frame (or a whole datagram) was dropped, with the text of its one warning line.
@@ -281,12 +282,13 @@ class RawMessage:
 
 
 class FrameEncoder:
-    """Unsigned MAVLink 2 frames with our own ids and sequence counter."""
+    """MAVLink 2 frames with our own ids and sequence counter; signed while ``signing`` has a key."""
 
-    def __init__(self, src_system: int, src_component: int) -> None:
+    def __init__(self, src_system: int, src_component: int, signing: Signing | None = None) -> None:
         self.src_system = src_system
         self.src_component = src_component
         self.seq = 0
+        self.signing = signing
         #: a pymavlink encoder with the same ids, for building messages with ``mav.<name>_encode(...)``
         self.mav = mavlink.MAVLink(None, srcSystem=src_system, srcComponent=src_component)
 
@@ -305,9 +307,12 @@ class FrameEncoder:
         payload = payload.rstrip(b"\x00") or b"\x00"
         seq = self.seq
         self.seq = (seq + 1) & 0xFF
-        body = _HEADER.pack(len(payload), 0, 0, seq, self.src_system, self.src_component, msgid & 0xFFFF,
-                            msgid >> 16) + payload
-        return b"\xfd" + body + _CRC.pack(_crc16(body, crc_extra_byte))
+        signing = self.signing
+        signed = signing is not None and signing.key is not None
+        body = _HEADER.pack(len(payload), IFLAG_SIGNED if signed else 0, 0, seq, self.src_system,
+                            self.src_component, msgid & 0xFFFF, msgid >> 16) + payload
+        frame = b"\xfd" + body + _CRC.pack(_crc16(body, crc_extra_byte))
+        return frame + signing.trailer(frame, time.time()) if signed else frame
 
 
 class TlogWriter:

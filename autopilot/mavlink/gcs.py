@@ -1,16 +1,28 @@
 """The ground-station link: one UDP socket for every GCS and API client (QGroundControl, MAVSDK, MAVProxy, pymavlink).
 
-PX4 SITL's conventions: the vehicle listens on ``gcs.listen_port`` (18570) for clients that speak first and
-sends its stream to ``gcs.outputs`` (127.0.0.1:14550 where QGroundControl listens, 127.0.0.1:14540 where
-MAVSDK's ``udpin://:14540`` listens). Any peer that sends us MAVLink is answered at its address and, while it
-keeps talking (``peer_timeout_s``), gets the broadcast stream too: several ground stations at once. A peer
-is keyed by address, so MAVSDK listening on an output port and answering from it is one peer, not two.
+PX4 SITL's conventions: the vehicle listens on ``gcs.listen_port`` (18570, on 127.0.0.1 unless configured) for
+clients that speak first and sends its stream to ``gcs.outputs`` (127.0.0.1:14550 where QGroundControl listens,
+127.0.0.1:14540 where MAVSDK's ``udpin://:14540`` listens). Any peer that sends us MAVLink is answered at its
+address and, while it keeps talking (``peer_timeout_s``), gets the broadcast stream too: several ground stations
+at once. A peer is keyed by address, so MAVSDK listening on an output port and answering from it is one peer,
+not two. The peer table holds ``max_peers``; a full table forgets the least recently heard peer that is not
+authenticated (never a signed one), preferring those that sent no GCS HEARTBEAT.
 
 Input is MAVLink 2 (the fast decoder of :mod:`sitl_common.mavlink_wire`) or MAVLink 1 (QGroundControl and
 MAVProxy may start with it; parsed by pymavlink); we always send MAVLink 2. Garbage is dropped and counted,
-reported once per kind. HEARTBEATs of type MAV_TYPE_GCS keep the GCS link alive for the failsafe
-(:meth:`GcsLink.gcs_alive`); they are consumed here, not routed. Each ``receive`` handles at most
-``rx_budget`` datagrams, so a flood costs the loop a bounded slice per wake-up.
+reported once per kind. Each ``receive`` handles at most ``rx_budget`` datagrams, so a flood costs the loop a
+bounded slice per wake-up.
+
+MAVLink 2 signing (docs/security.md): with a key (``gcs.signing_key_file``, or installed by SETUP_SIGNING) every
+frame we send is signed and only frames signed with the key and fresh (:class:`sitl_common.mavlink_signing.
+Signing`) are acted on; unsigned ones (but RADIO_STATUS, as the spec suggests), badly signed and replayed ones
+are refused and counted. SETUP_SIGNING is consumed here: accepted from loopback while no key is set, and only
+signed with the current key once one is.
+
+The datalink failsafe (:meth:`GcsLink.gcs_alive`) watches HEARTBEATs of type MAV_TYPE_GCS, as PX4's commander
+does (``telemetry_status.heartbeat_type_gcs``), signed ones only while a key is set; other HEARTBEAT types
+(``sitl`` one-shot commands send MAV_TYPE_ONBOARD_CONTROLLER, as an API client may) are a peer, not a ground
+station to lose. HEARTBEATs are consumed here, not routed.
 """
 
 from __future__ import annotations
@@ -32,8 +44,9 @@ from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
 from autopilot.mavlink.setpoints import SetpointService
 from autopilot.mavlink.telemetry import TelemetryService
-from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, parse_host_port,
-                                      resolve_ipv4)
+from sitl_common.mavlink_signing import Signing, read_key_file, write_key_file
+from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, crc_x25, layout,
+                                      parse_host_port, resolve_ipv4)
 from autopilot.vehicle.commander import FORCE_MAGIC
 from autopilot.vehicle.mission import GLOBAL_FRAMES, RELATIVE_FRAMES, MissionExecutor
 from autopilot.vehicle.modes import FlightMode
@@ -49,6 +62,31 @@ class PeerState:
     system_id: int = 0
     component_id: int = 0
     gcs: bool = False  # sent a HEARTBEAT of type MAV_TYPE_GCS
+    authenticated: bool = False  # sent a frame signed with our key
+    link_id: int | None = None  # the signing link id of its last signed frame
+
+
+#: Frames accepted unsigned while a key is set: RADIO_STATUS (radios that cannot sign; mavlink.io's example)
+UNSIGNED_ALLOWED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS})
+SETUP_SIGNING_ID = mavlink2.MAVLINK_MSG_ID_SETUP_SIGNING
+#: Why a frame was refused while signing is on → the text of its one warning line
+REFUSALS = {"unsigned": "unsigned", "bad_signature": "badly signed", "replayed": "replayed (old timestamp)",
+            "stale": "stale (timestamp over a minute old)", "mavlink1": "MAVLink 1 (cannot be signed)"}
+
+
+def is_loopback(host: str) -> bool:
+    return host.startswith("127.") or host == "::1"
+
+
+def redact_setup_signing(frame: bytes) -> bytes:
+    """A SETUP_SIGNING frame for the tlog: its key bytes 0xFF, unsigned, CRC recomputed (a key is never logged)."""
+    lay = layout(SETUP_SIGNING_ID)
+    wire = list(lay.unpack(frame))
+    at = lay.index("secret_key")
+    wire[at:at + 32] = [0xFF] * 32
+    payload = lay.struct.pack(*wire)
+    body = bytes((len(payload), 0)) + frame[3:10] + payload
+    return b"\xfd" + body + crc_x25(body, lay.crc_extra).to_bytes(2, "little")
 
 
 def parse_output(text: str) -> Peer:
@@ -77,7 +115,15 @@ class GcsLink(MavlinkSocket):
         self.system_id, self.component_id = system_id, component_id
         self.on_send: Callable[[Any], None] | None = None  # sees every message sent (e.g. the Zenoh bridge)
         self.outputs: list[Peer] = list(dict.fromkeys(parse_output(o) for o in params.outputs))
-        encoder, decoder = FrameEncoder(system_id, component_id), DatagramDecoder(self._on_drop)
+        if is_loopback(params.listen_host):
+            for i, (host, _) in enumerate(self.outputs):
+                if not is_loopback(host):
+                    raise ValueError(f"gcs.outputs[{i}]: {host} is not reachable from gcs.listen_host "
+                                     f"{params.listen_host} (loopback); set gcs.listen_host = \"0.0.0.0\"")
+        key = read_key_file(params.signing_key_file) if params.signing_key_file else None
+        self.signing = Signing(key)
+        encoder = FrameEncoder(system_id, component_id, self.signing)
+        decoder = DatagramDecoder(self._on_drop)
         try:
             super().__init__((params.listen_host, params.listen_port), encoder, decoder, tlog)
         except OSError as exc:
@@ -88,8 +134,10 @@ class GcsLink(MavlinkSocket):
         self.mav = self.encoder.mav
         self.peers: OrderedDict[Peer, PeerState] = OrderedDict()
         self._v1: OrderedDict[Peer, mavlink2.MAVLink] = OrderedDict()
-        self.last_gcs_heartbeat_s: float | None = None
-        self.counters = {"v1_frames": 0, "v1_bad": 0, "own_echo": 0, "frames": 0, "sent": 0, "peers_seen": 0}
+        self.last_gcs_heartbeat_s: float | None = None  # of a HEARTBEAT that counts for the failsafe
+        self.counters = {"v1_frames": 0, "v1_bad": 0, "own_echo": 0, "frames": 0, "sent": 0, "peers_seen": 0,
+                         "peers_evicted": 0, "peers_untracked": 0, "setup_signing": 0, "setup_signing_refused": 0}
+        self.refused = {kind: 0 for kind in REFUSALS}  # frames not acted on while signing is on
 
     # -- input -------------------------------------------------------------------------------------------
     def _on_drop(self, kind: str, detail: str) -> None:
@@ -115,49 +163,109 @@ class GcsLink(MavlinkSocket):
 
     def receive(self, budget: int | None = None) -> Iterator[tuple[Any, Peer]]:
         """Yield ``(message, peer)`` for up to ``min(budget, rx_budget)`` waiting datagrams (never blocks).
-        Our own stream looped back is dropped; GCS HEARTBEATs are consumed here (liveness), not routed."""
+        Our own stream looped back is dropped; with a key set, frames that are not signed with it (or replayed)
+        are refused; HEARTBEATs (liveness) and SETUP_SIGNING are consumed here, not routed."""
         n = self.params.rx_budget if budget is None else min(budget, self.params.rx_budget)
         for data, peer in self._datagrams(n):
             if data[:1] == b"\xfe":  # MAVLink 1 (a datagram starting with 0xFD is decoded as MAVLink 2)
-                msgs = self._decode_v1(peer, data)
+                pairs = [(m, None) for m in self._decode_v1(peer, data)]
             else:
-                msgs = []
-                for msg, frame in self.decoder.decode(data):
-                    if self.tlog is not None:
-                        self.tlog.write(frame)
-                    msgs.append(msg)
-            if not msgs:
+                pairs = self.decoder.decode(data)
+                if self.tlog is not None:
+                    for msg, frame in pairs:
+                        self.tlog.write(redact_setup_signing(frame) if msg.get_msgId() == SETUP_SIGNING_ID
+                                        else frame)
+            if not pairs:
                 continue
             now = self._clock()
-            for msg in msgs:
+            for msg, frame in pairs:
                 src = (msg.get_srcSystem(), msg.get_srcComponent())
                 if src == (self.system_id, self.component_id):  # our own stream looped back: not a peer
                     self.counters["own_echo"] += 1
                     continue
+                signed = False
+                if self.signing.active:
+                    why = "mavlink1" if frame is None else self.signing.check(frame, time.time())
+                    if why is None:
+                        signed = True
+                    elif why in ("unsigned", "mavlink1") and msg.get_msgId() in UNSIGNED_ALLOWED:
+                        pass
+                    else:
+                        self._refuse(why, peer, msg)
+                        continue
                 self.counters["frames"] += 1
                 state = self._note(peer, src, now)
-                if msg.get_type() == "HEARTBEAT":
+                if signed:
+                    state.authenticated, state.link_id = True, frame[-13]
+                kind = msg.get_type()
+                if kind == "HEARTBEAT":
                     if msg.type == mavlink2.MAV_TYPE_GCS:
                         state.gcs = True
-                        self.last_gcs_heartbeat_s = now
+                        if signed or not self.signing.active:
+                            self.last_gcs_heartbeat_s = now
+                    continue
+                if kind == "SETUP_SIGNING":
+                    self._setup_signing(msg, peer, signed)
                     continue
                 yield msg, peer
+
+    def _refuse(self, why: str, peer: Peer, msg) -> None:
+        self.refused[why] += 1
+        if self.refused[why] == 1:
+            self._log(f"warning: refused {REFUSALS[why]} {msg.get_type()} from {peer[0]}:{peer[1]}: signing is on "
+                      f"(counted; further ones silently)")
+
+    def _setup_signing(self, msg, peer: Peer, signed: bool) -> None:
+        """SETUP_SIGNING: install the key (a zero key: signing off), from loopback while no key is set, signed
+        with the current key once one is; saved to ``gcs.signing_key_file`` when one is configured."""
+        if msg.target_system != self.system_id or not (signed or is_loopback(peer[0])):
+            self.counters["setup_signing_refused"] += 1
+            if self.counters["setup_signing_refused"] == 1:
+                self._log(f"warning: refused SETUP_SIGNING from {peer[0]}:{peer[1]} (only from loopback, or signed "
+                          f"with the current key; counted, further ones silently)")
+            return
+        key = bytes(msg.secret_key)
+        self.signing.set_key(key, msg.initial_timestamp)
+        self.counters["setup_signing"] += 1
+        for state in self.peers.values():
+            state.authenticated = False
+        where = ""
+        if self.params.signing_key_file:
+            try:
+                write_key_file(self.params.signing_key_file, key)
+                where = f", saved to {self.params.signing_key_file}"
+            except OSError as exc:
+                where = f", NOT saved to {self.params.signing_key_file} ({exc.strerror or exc}): kept for this run"
+        state = "signing on: a new key" if self.signing.active else "signing off (a zero key)"
+        self._log(f"{state} from {peer[0]}:{peer[1]} (SETUP_SIGNING){where}")
 
     def _note(self, peer: Peer, src: tuple[int, int], now: float) -> PeerState:
         state = self.peers.pop(peer, None)
         if state is None:
             state = PeerState(now)
             self.counters["peers_seen"] += 1
-            while len(self.peers) >= self.params.max_peers:
-                self.peers.popitem(last=False)
+            if len(self.peers) >= self.params.max_peers and not self._evict():
+                self.counters["peers_untracked"] += 1  # answered, but no room: every peer is authenticated
+                state.system_id, state.component_id = src
+                return state
         state.last_rx_s = now
         state.system_id, state.component_id = src
         self.peers[peer] = state  # most recent last
         return state
 
+    def _evict(self) -> bool:
+        """Forget the least recently heard unauthenticated peer, one that never sent a GCS HEARTBEAT first."""
+        victims = [p for p, st in self.peers.items() if not st.authenticated]
+        victims.sort(key=lambda p: self.peers[p].gcs)  # stable: oldest first within each group
+        if not victims:
+            return False
+        del self.peers[victims[0]]
+        self.counters["peers_evicted"] += 1
+        return True
+
     # -- liveness ----------------------------------------------------------------------------------------
     def gcs_alive(self, now_s: float, timeout_s: float) -> bool:
-        """A MAV_TYPE_GCS HEARTBEAT arrived within ``timeout_s`` (from any peer)."""
+        """A HEARTBEAT that counts (type MAV_TYPE_GCS; signed while a key is set) arrived within ``timeout_s``."""
         return self.last_gcs_heartbeat_s is not None and now_s - self.last_gcs_heartbeat_s < timeout_s
 
     def expire(self, now_s: float) -> None:
@@ -181,6 +289,7 @@ class GcsLink(MavlinkSocket):
 
     def stats(self) -> dict:
         return {**self.counters, "datagrams": self.datagrams, "send_errors": self.send_errors,
+                "signing": self.signing.active, "refused": dict(self.refused),
                 "recv_errors": self.recv_errors, "drops": dict(self.decoder.drops),
                 "peers": [f"{h}:{p}" for h, p in self.peers], "outputs": [f"{h}:{p}" for h, p in self.outputs],
                 "address": f"{self.address[0]}:{self.address[1]}"}
@@ -349,4 +458,4 @@ class GroundStationLink:
         self.link.close()
 
 
-__all__ = ["GcsLink", "PeerState", "parse_output", "GroundStationLink", "register_vehicle_commands"]
+__all__ = ["GcsLink", "PeerState", "UNSIGNED_ALLOWED", "is_loopback", "redact_setup_signing", "parse_output", "GroundStationLink", "register_vehicle_commands"]

@@ -236,6 +236,7 @@ NOT_PARAMETERS: dict[str, str] = {
     "gcs.peer_timeout_s": "GCS peer bookkeeping of the link",
     "gcs.rx_budget": "GCS link receive budget, fixed when the process starts",
     "gcs.param_file": "where the parameters themselves are saved",
+    "gcs.signing_key_file": "a secret: MAVLink signing keys are set by SETUP_SIGNING, never read back",
 }
 
 

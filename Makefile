@@ -21,6 +21,15 @@ $(MAVSDK3): $(STAMP)
 	$(BIN)/pip install --quiet --target $(VENV)/mavsdk3 'mavsdk==$(MAVSDK_EXAMPLES)'
 	touch $(MAVSDK3)
 
+# MAVProxy for tests/test_signing.py (its `signing` module), without its GUI dependencies (wxPython, OpenCV, VTK)
+MAVPROXY_VERSION := 1.8.75
+MAVPROXY := $(VENV)/mavproxy/.installed-$(MAVPROXY_VERSION)
+$(MAVPROXY): $(STAMP)
+	rm -rf $(VENV)/mavproxy
+	$(BIN)/pip install --quiet --no-deps --target $(VENV)/mavproxy 'mavproxy==$(MAVPROXY_VERSION)' pyserial \
+	  defusedxml pynmeagps
+	touch $(MAVPROXY)
+
 fly: $(STAMP)  ## the main job: the paper's 60 s flight, in-process, with its metrics table and plots
 	$(BIN)/sitl fly paper --inprocess --out runs/paper
 
@@ -38,7 +47,7 @@ sysdeps:
 images: $(STAMP) sysdeps  ## the Docker images without a registry: Debian base + wheels from the host (docs/docker.md)
 	PIP="$(BIN)/python -m pip" sh docker/build-images.sh
 
-test: $(STAMP) $(MAVSDK3) sysdeps  ## the test suite
+test: $(STAMP) $(MAVSDK3) $(MAVPROXY) sysdeps  ## the test suite
 	$(BIN)/python -m pytest -q
 
 AGAINST ?= HEAD~1

@@ -33,7 +33,7 @@ from gcs_tools.launch import TwoProcessFlight  # noqa: E402
 from sitl_common.mavlink_signing import Signing, key_from_text, read_key_file, timestamp_from_unix  # noqa: E402
 from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder, TlogWriter  # noqa: E402
 
-PASSPHRASE = "correct horse battery staple"
+PASSPHRASE = "correct-horse-battery-staple"  # one word: MAVProxy splits its command line
 KEY = hashlib.sha256(PASSPHRASE.encode()).digest()  # what MAVProxy's `signing setup PASSPHRASE` derives
 OTHER_KEY = hashlib.sha256(b"not the key").digest()
 REPO = Path(__file__).resolve().parent.parent
@@ -483,3 +483,84 @@ def test_a_ground_station_that_goes_silent_still_triggers_the_failsafe(vehicle):
     finally:
         gcs_beat.close(), beat.close()
         gcs.close(), stranger.close()
+
+
+# ============================================================================================ MAVProxy
+MAVPROXY_VERSION = "1.8.75"
+NEW_PASSPHRASE = "a-new-passphrase"
+
+
+def mavproxy_path() -> Path:
+    """``.venv/mavproxy``: MAVProxy installed there by ``make`` (without its GUI dependencies)."""
+    target = Path(sys.prefix) / "mavproxy"
+    if not (target / f"mavproxy-{MAVPROXY_VERSION}.dist-info").is_dir():
+        pytest.fail(f"MAVProxy {MAVPROXY_VERSION} is not in {target}: run make (or {sys.executable} -m pip install "
+                    f"--no-deps --target {target} mavproxy=={MAVPROXY_VERSION} pyserial defusedxml pynmeagps)")
+    return target
+
+
+class MavProxy:
+    """MAVProxy on the vehicle's stream port, its commands written to its console (stdin)."""
+
+    def __init__(self, vehicle, port: int):
+        env = dict(os.environ, PYTHONPATH=str(mavproxy_path()), PYTHONUNBUFFERED="1")
+        self.log_path = vehicle["out"] / "mavproxy.log"
+        self._log = open(self.log_path, "w")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}", "--mav20", "--no-state",
+             "--default-modules=signing,arm", "--target-system=1", "--target-component=1"],
+            cwd=vehicle["out"], env=env, stdin=subprocess.PIPE, stdout=self._log, stderr=subprocess.STDOUT, text=True,
+            start_new_session=True)
+
+    def command(self, line: str) -> None:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def output(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, 9)
+            self.proc.wait(timeout=10.0)
+        self._log.close()
+
+
+def test_mavproxy_signing_module_arms_and_sets_up_a_new_key(vehicle):
+    mon = vehicle["monitor"]
+    on_the_ground(mon)
+    proxy = MavProxy(vehicle, STREAM_PORT)
+    try:
+        assert mon.wait(lambda: "Detected vehicle" in proxy.output() or "online system" in proxy.output(), 20.0), \
+            proxy.output()
+        proxy.command("arm throttle")  # unsigned: refused
+        time.sleep(1.5)
+        assert not mon.armed, proxy.output()
+        proxy.command(f"signing key {PASSPHRASE}")  # the vehicle's key: signed from now on
+        proxy.command("arm throttle")
+        assert mon.wait(lambda: mon.armed, 5.0), proxy.output()
+        proxy.command("disarm")
+        assert mon.wait(lambda: not mon.armed, 5.0), proxy.output()
+        proxy.command(f"signing setup {NEW_PASSPHRASE}")  # SETUP_SIGNING, signed with the current key
+        new_key = hashlib.sha256(NEW_PASSPHRASE.encode()).digest()
+        assert mon.wait(lambda: vehicle["key_file"].read_text().strip() == new_key.hex(), 5.0), proxy.output()
+        time.sleep(0.6)  # the same arm within 0.5 s of the last would be taken as its duplicate (commands.py)
+        proxy.command("arm throttle")
+        assert mon.wait(lambda: mon.armed, 5.0), proxy.output()
+        proxy.command("disarm")
+        assert mon.wait(lambda: not mon.armed, 5.0), proxy.output()
+    finally:
+        proxy.close()
+    old, new = Gcs(STREAM_PORT, KEY), None
+    try:
+        assert old.command(ARM, 1.0) is None  # the old key is refused now
+        old.close()
+        new = Gcs(STREAM_PORT, new_key)
+        assert new.command(ARM, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+        assert new.command(ARM, 0.0) == mavlink.MAV_RESULT_ACCEPTED
+    finally:
+        old.close()
+        if new is not None:
+            new.close()
+    assert "signing on: a new key from 127.0.0.1" in vehicle["flight"].artifacts.autopilot_log.read_text()

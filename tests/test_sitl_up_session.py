@@ -7,8 +7,12 @@ import re
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
 
 SITL = [sys.executable, "-m", "gcs_tools.cli"]
 
@@ -28,19 +32,35 @@ def test_a_session_with_a_failsafe_and_a_crash_is_summarised_on_stop(tmp_path):
                            "--log-dir", "logs", "--duration", "14"],
                           cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     connect = ["--connect", f"udpin:127.0.0.1:{gcs_port}"]
+    gcs, quiet = None, threading.Event()
     try:
         banner = up.stdout.readline()
         assert banner.startswith("sitl up: plant on 127.0.0.1:") and "calm" in banner, banner
+        # a ground station (GCS HEARTBEATs; `sitl takeoff` itself is no ground station to lose) until airborne
+        listen = re.search(r"GCS link listening on ([\d.]+:\d+)", banner).group(1)
+        gcs = mavutil.mavlink_connection(f"udpout:{listen}", source_system=255, dialect="common")
+        ml = mavutil.mavlink
+
+        def heartbeats() -> None:
+            while not quiet.wait(0.3):
+                gcs.mav.heartbeat_send(ml.MAV_TYPE_GCS, ml.MAV_AUTOPILOT_INVALID, 0, 0, ml.MAV_STATE_ACTIVE)
+
+        beat = threading.Thread(target=heartbeats, daemon=True)
+        beat.start()
         takeoff = subprocess.run([*SITL, "takeoff", "3", "--wait", "--max-time", "20", *connect], cwd=tmp_path,
                                  capture_output=True, text=True, timeout=40)
         assert takeoff.returncode == 0, takeoff.stdout + takeoff.stderr
-        time.sleep(2.0)  # no ground station for 2 s: the vehicle takes the GCS-loss failsafe (holds)
+        quiet.set()
+        time.sleep(2.0)  # the ground station is quiet for 2 s: the vehicle takes the GCS-loss failsafe (holds)
         disarm = subprocess.run([*SITL, "disarm", "--force", *connect], cwd=tmp_path, capture_output=True, text=True,
                                 timeout=30)  # motors off at altitude: it falls
         assert disarm.returncode == 0, disarm.stdout + disarm.stderr
         up.wait(timeout=60)
         rest = up.stdout.read()  # (communicate() would bypass what readline() buffered)
     finally:
+        quiet.set()
+        if gcs is not None:
+            gcs.close()
         if up.poll() is None:
             up.kill()
     assert up.returncode == 0, rest

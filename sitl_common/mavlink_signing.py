@@ -13,7 +13,7 @@ own timestamp (the spec's replay rule, as pymavlink's ``check_signature``).
 
 Key files hold one line: 64 hexadecimal digits (the 32-byte key itself; what SETUP_SIGNING installs is saved
 so) or any other text, a passphrase whose SHA-256 is the key — what MAVProxy's ``signing setup PASSPHRASE``
-and QGroundControl's signing key field derive.
+derives.
 """
 
 from __future__ import annotations

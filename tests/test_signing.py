@@ -131,6 +131,12 @@ def test_key_files_hold_a_passphrase_or_the_key_itself(tmp_path):
         gcs_link(key_file=str(tmp_path / "missing"))  # a configured key that is not there: no start unsigned
 
 
+def test_the_link_listens_on_loopback_unless_configured_and_says_when_an_output_cannot_be_reached():
+    assert GcsParams().listen_host == "127.0.0.1"
+    with pytest.raises(ValueError, match=r"gcs.outputs\[1\]: 10.1.2.3 is not reachable from gcs.listen_host"):
+        gcs_link(outputs=("127.0.0.1:14550", "10.1.2.3:14550"))
+
+
 def test_a_key_refuses_unsigned_bad_and_replayed_frames_but_radio_status():
     link = gcs_link()
     link.signing.set_key(KEY)

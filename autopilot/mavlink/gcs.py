@@ -44,7 +44,7 @@ from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
 from autopilot.mavlink.setpoints import SetpointService
 from autopilot.mavlink.telemetry import TelemetryService
-from sitl_common.mavlink_signing import Signing, read_key_file, write_key_file
+from sitl_common.mavlink_signing import Signing, frame_link_id, read_key_file, write_key_file
 from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, crc_x25, layout,
                                       parse_host_port, resolve_ipv4)
 from autopilot.vehicle.commander import FORCE_MAGIC
@@ -75,7 +75,7 @@ REFUSALS = {"unsigned": "unsigned", "bad_signature": "badly signed", "replayed":
 
 
 def is_loopback(host: str) -> bool:
-    return host.startswith("127.") or host == "::1"
+    return host.startswith("127.") or host in ("localhost", "::1")
 
 
 def redact_setup_signing(frame: bytes) -> bytes:
@@ -196,7 +196,7 @@ class GcsLink(MavlinkSocket):
                 self.counters["frames"] += 1
                 state = self._note(peer, src, now)
                 if signed:
-                    state.authenticated, state.link_id = True, frame[-13]
+                    state.authenticated, state.link_id = True, frame_link_id(frame)
                 kind = msg.get_type()
                 if kind == "HEARTBEAT":
                     if msg.type == mavlink2.MAV_TYPE_GCS:

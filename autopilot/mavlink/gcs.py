@@ -236,8 +236,8 @@ class GcsLink(MavlinkSocket):
                 where = f", saved to {self.params.signing_key_file}"
             except OSError as exc:
                 where = f", NOT saved to {self.params.signing_key_file} ({exc.strerror or exc}): kept for this run"
-        state = "signing on: a new key" if self.signing.active else "signing off (a zero key)"
-        self._log(f"{state} from {peer[0]}:{peer[1]} (SETUP_SIGNING){where}")
+        what = "signing on: a new key" if self.signing.active else "signing off (a zero key)"
+        self._log(f"{what} from {peer[0]}:{peer[1]} (SETUP_SIGNING){where}")
 
     def _note(self, peer: Peer, src: tuple[int, int], now: float) -> PeerState:
         state = self.peers.pop(peer, None)

@@ -257,6 +257,23 @@ def test_only_gcs_heartbeats_keep_the_datalink_and_only_signed_ones_once_a_key_i
         tool.close(), stranger.close(), gcs.close(), link.close()
 
 
+def test_sitl_tools_and_sitl_up_take_the_key_file_from_the_flag_or_the_environment(tmp_path, monkeypatch, capsys):
+    from gcs_tools import cli, up
+
+    key_file = tmp_path / "k"
+    key_file.write_text(PASSPHRASE)
+    monkeypatch.chdir(tmp_path)
+    argv = ["up", "--signing-key", "k"]
+    args = cli.build_parser(argv).parse_args(argv)
+    plant, autopilot = up.resolve(args)
+    out = up.autopilot_args(args, autopilot, 0, 4560, tmp_path)
+    assert out[out.index("--signing-key") + 1] == str(key_file)  # absolute: the autopilot runs elsewhere
+    monkeypatch.setenv("SITL_SIGNING_KEY", str(tmp_path / "missing"))
+    assert cli.main(["arm", "--connect", "udpout:127.0.0.1:9", "--timeout", "0.1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("sitl: error: --signing-key: signing key file") and "missing" in err[0]
+
+
 # ============================================================================================ one vehicle
 STREAM_PORT, MONITOR_PORT = 25310, 25311
 GCS_LOSS_S = 3.0

@@ -115,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     if app.gcs is not None:
         gh, gp = app.gcs_address
         outputs = ", ".join(f"{h}:{p}" for h, p in app.gcs.link.outputs) or "none"
-        print(f"autopilot: GCS link: listening on {gh}:{gp}, sending to {outputs}", flush=True)
+        signing = ", MAVLink 2 signing on" if app.gcs.link.signing.active else ""
+        print(f"autopilot: GCS link: listening on {gh}:{gp}, sending to {outputs}{signing}", flush=True)
     host, port = app.hil_address
     if app.telemetry is not None:
         print(f"autopilot: Zenoh telemetry: {app.telemetry.describe()}", flush=True)

@@ -53,7 +53,7 @@ class Link:
         setup_signing(self.conn, signing_key)
         self.mav = self.conn.mav
         self._next_heartbeat = 0.0
-        self.target = self._wait_vehicle(wait_s, system_id)
+        self.target = self._wait_vehicle(wait_s, system_id, signing_key is not None)
 
     def _heartbeat(self) -> None:
         now = time.monotonic()
@@ -63,15 +63,23 @@ class Link:
             self.mav.heartbeat_send(ml.MAV_TYPE_ONBOARD_CONTROLLER, ml.MAV_AUTOPILOT_INVALID, 0, 0,
                                     ml.MAV_STATE_ACTIVE)
 
-    def _wait_vehicle(self, wait_s: float, system_id: int | None) -> tuple[int, int]:
+    def _wait_vehicle(self, wait_s: float, system_id: int | None, signing: bool) -> tuple[int, int]:
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
             msg = self.recv("HEARTBEAT", min(0.5, deadline - time.monotonic()))
             if msg is not None and msg.get_srcComponent() == 1 and msg.type != self.mavutil.mavlink.MAV_TYPE_GCS \
                     and (system_id is None or msg.get_srcSystem() == system_id):
+                signed = bool(msg.get_msgbuf()[2] & 1) if msg.get_msgbuf()[0] == 0xFD else False
+                if signed and not signing:  # it would refuse every command we send
+                    raise VehicleError("the vehicle signs its MAVLink (a signing key is set): give the key file "
+                                       "with --signing-key FILE or SITL_SIGNING_KEY=FILE")
+                if signed and not msg.get_signed():
+                    raise VehicleError("the vehicle's signatures do not match the --signing-key / SITL_SIGNING_KEY "
+                                       "key: a different key")
                 return msg.get_srcSystem(), 1
+        hint = "" if signing else "; a vehicle with a signing key ignores a tool without it: --signing-key FILE"
         raise VehicleError(f"no vehicle heard on {self.connect} within {wait_s:g} s "
-                           f"(is the autopilot running and sending there?)")
+                           f"(is the autopilot running and sending there?{hint})")
 
     def send(self, msg) -> None:
         self.conn.mav.send(msg)

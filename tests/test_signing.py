@@ -414,6 +414,7 @@ def test_unsigned_and_badly_signed_arm_are_refused_signed_accepted_replay_refuse
         stranger.close()
     log = vehicle["flight"].artifacts.autopilot_log.read_text()
     assert "refused unsigned COMMAND_LONG" in log and "refused badly signed COMMAND_LONG" in log
+    assert "MAVLink 2 signing on" in log  # the GCS link's start-up line says so
     gcs = Gcs(STREAM_PORT, KEY)
     try:
         arm = gcs.conn.mav.command_long_encode(1, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0)
@@ -464,6 +465,21 @@ def stranger_heartbeats(vehicle) -> tuple[Client, Beat]:
     """Unsigned GCS HEARTBEATs at 2 Hz to the vehicle's port from a stranger (refused: no ground station)."""
     client = Client(None, 77)
     return client, Beat(lambda: client.heartbeat(("127.0.0.1", vehicle["gcs_port"])))
+
+
+def test_a_sitl_command_without_the_key_or_with_another_says_so(vehicle, tmp_path):
+    wrong = tmp_path / "wrong.key"
+    wrong.write_text("not-the-key")
+    env = {k: v for k, v in os.environ.items() if k != "SITL_SIGNING_KEY"}
+    env["PYTHONPATH"] = str(REPO)
+    listen, speak = f"udpin:127.0.0.1:{STREAM_PORT}", f"udpout:127.0.0.1:{vehicle['gcs_port']}"
+    for connect, key, why in ((listen, None, "the vehicle signs its MAVLink"), (listen, wrong, "do not match"),
+                              (speak, None, "ignores a tool without it: --signing-key")):  # refused: never answered
+        argv = [sys.executable, "-m", "gcs_tools.cli", "arm", "--connect", connect, "--timeout", "3"]
+        done = subprocess.run(argv + (["--signing-key", str(key)] if key else []), env=env, capture_output=True,
+                              text=True, timeout=30)
+        assert done.returncode == 1 and why in done.stderr, done.stdout + done.stderr
+    assert not vehicle["monitor"].armed
 
 
 def test_one_shot_sitl_commands_are_no_ground_station_to_lose(vehicle):

@@ -450,7 +450,8 @@ class GroundStationLink:
 
     def _sys_status(self) -> dict:
         st = dict(self._status()) if self._status is not None else {}
-        st.setdefault("errors_comm", sum(self.link.decoder.drops.values()) + self.link.counters["v1_bad"])
+        st.setdefault("errors_comm", sum(self.link.decoder.drops.values()) + self.link.counters["v1_bad"]
+                      + sum(self.link.refused.values()))
         return st
 
     def close(self) -> None:

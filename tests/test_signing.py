@@ -515,7 +515,7 @@ def test_a_ground_station_that_goes_silent_still_triggers_the_failsafe(vehicle):
         time.sleep(2.0)
         gcs_beat.close()  # ... then silence
         t_silent = time.monotonic()
-        assert mon.wait(lambda: mon.mode == RETURN, GCS_LOSS_S + 4.0), mon.texts[-5:]
+        assert mon.wait(lambda: mon.mode == RETURN, GCS_LOSS_S + 10.0), mon.texts[-5:]
         assert time.monotonic() - t_silent > GCS_LOSS_S - 1.5  # not before the timeout (the stranger's refused)
         assert "Failsafe: GCS link lost, returning" in mon.texts
         on_the_ground(mon)

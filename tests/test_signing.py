@@ -203,17 +203,20 @@ def test_setup_signing_signed_with_the_key_rotates_the_key_file(tmp_path):
 
 
 def test_24_source_ports_do_not_evict_a_ground_station_or_a_signed_peer():
-    # no key: the strangers that never sent a GCS HEARTBEAT go first
+    # no key: a flood of new ports (GCS HEARTBEATs and all) churns among its own entries; the ground station that
+    # was there first stays, talking at 1 Hz while the flood talks all the time
     link = gcs_link(max_peers=8)
     gcs, strangers = Client(None), [Client(None, 100 + i) for i in range(24)]
     try:
         gcs.heartbeat(link.address)
         drain(link, 0.05)
-        for s in strangers:
-            s.send(link.address, s.mav.param_request_list_encode(1, 1))
-        drain(link, 0.2)
+        for _ in range(2):
+            for s in strangers:
+                s.heartbeat(link.address)
+                s.send(link.address, s.mav.param_request_list_encode(1, 1))
+            drain(link, 0.1)
         assert gcs.sock.getsockname() in link.peers and len(link.peers) == 8
-        assert link.counters["peers_evicted"] == 24 - 7
+        assert link.counters["peers_evicted"] >= 24 - 7
     finally:
         link.close()
     # a key: signed peers are never evicted; a newcomer beyond the table is answered but not kept

@@ -5,8 +5,8 @@ clients that speak first and sends its stream to ``gcs.outputs`` (127.0.0.1:1455
 127.0.0.1:14540 where MAVSDK's ``udpin://:14540`` listens). Any peer that sends us MAVLink is answered at its
 address and, while it keeps talking (``peer_timeout_s``), gets the broadcast stream too: several ground stations
 at once. A peer is keyed by address, so MAVSDK listening on an output port and answering from it is one peer,
-not two. The peer table holds ``max_peers``; a full table forgets the least recently heard peer that is not
-authenticated (never a signed one), preferring those that sent no GCS HEARTBEAT.
+not two. The peer table holds ``max_peers``; a full table forgets the unauthenticated peer that arrived last
+(never a signed one), preferring those that sent no GCS HEARTBEAT.
 
 Input is MAVLink 2 (the fast decoder of :mod:`sitl_common.mavlink_wire`) or MAVLink 1 (QGroundControl and
 MAVProxy may start with it; parsed by pymavlink); we always send MAVLink 2. Garbage is dropped and counted,
@@ -59,6 +59,7 @@ def _log(text: str) -> None:
 @dataclass
 class PeerState:
     last_rx_s: float
+    first_rx_s: float = 0.0  # when it entered the table
     system_id: int = 0
     component_id: int = 0
     gcs: bool = False  # sent a HEARTBEAT of type MAV_TYPE_GCS
@@ -242,7 +243,7 @@ class GcsLink(MavlinkSocket):
     def _note(self, peer: Peer, src: tuple[int, int], now: float) -> PeerState:
         state = self.peers.pop(peer, None)
         if state is None:
-            state = PeerState(now)
+            state = PeerState(now, now)
             self.counters["peers_seen"] += 1
             if len(self.peers) >= self.params.max_peers and not self._evict():
                 self.counters["peers_untracked"] += 1  # answered, but no room: every peer is authenticated
@@ -254,12 +255,14 @@ class GcsLink(MavlinkSocket):
         return state
 
     def _evict(self) -> bool:
-        """Forget the least recently heard unauthenticated peer, one that never sent a GCS HEARTBEAT first."""
-        victims = [p for p, st in self.peers.items() if not st.authenticated]
-        victims.sort(key=lambda p: self.peers[p].gcs)  # stable: oldest first within each group
+        """Make room: forget the unauthenticated peer that arrived last, one that never sent a GCS HEARTBEAT
+        first. A signed peer is never forgotten; a flood of new source ports churns among its own entries and
+        leaves the ground stations that were there before it (silent ones go by ``expire``)."""
+        victims = [(st.gcs, -st.first_rx_s, i, p) for i, (p, st) in enumerate(self.peers.items())
+                   if not st.authenticated]
         if not victims:
             return False
-        del self.peers[victims[0]]
+        del self.peers[min(victims)[3]]
         self.counters["peers_evicted"] += 1
         return True
 

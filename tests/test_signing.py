@@ -485,10 +485,14 @@ def test_a_sitl_command_without_the_key_or_with_another_says_so(vehicle, tmp_pat
     assert not vehicle["monitor"].armed
 
 
-def test_one_shot_sitl_commands_are_no_ground_station_to_lose(vehicle):
+def test_one_shot_sitl_commands_are_no_ground_station_to_lose_but_a_silent_one_is(vehicle):
+    """One flight: `sitl takeoff` and `sitl mode Hold` come and go and the vehicle holds past the link-loss timeout
+    (a stranger's unsigned GCS HEARTBEATs all along are refused); then a signed ground station comes, goes
+    silent, and the failsafe returns the vehicle (the stranger does not keep the link alive)."""
     mon = vehicle["monitor"]
     on_the_ground(mon)
     stranger, beat = stranger_heartbeats(vehicle)
+    gcs = gcs_beat = None
     try:
         done = sitl(vehicle, "takeoff", "3", "--wait", "--max-time", "60")
         assert done.returncode == 0, done.stdout + done.stderr
@@ -500,31 +504,21 @@ def test_one_shot_sitl_commands_are_no_ground_station_to_lose(vehicle):
             assert mon.mode == HOLD and mon.armed, mon.texts[n_texts:]
             time.sleep(0.2)
         assert not any("GCS link" in t for t in mon.texts), mon.texts
-    finally:
-        beat.close(), stranger.close()
-    done = sitl(vehicle, "land", "--wait", "--max-time", "60")
-    assert done.returncode == 0, done.stdout + done.stderr
-
-
-def test_a_ground_station_that_goes_silent_still_triggers_the_failsafe(vehicle):
-    mon = vehicle["monitor"]
-    on_the_ground(mon)
-    stranger, beat = stranger_heartbeats(vehicle)
-    gcs = Gcs(STREAM_PORT, KEY)
-    gcs_beat = Beat(gcs.heartbeat, 1.0)  # a ground station of its own: one signed HEARTBEAT a second
-    try:
-        done = sitl(vehicle, "takeoff", "3", "--wait", "--max-time", "60")
-        assert done.returncode == 0, done.stdout + done.stderr
+        gcs = Gcs(STREAM_PORT, KEY)
+        gcs_beat = Beat(gcs.heartbeat, 1.0)  # a ground station: one signed HEARTBEAT a second ...
         time.sleep(2.0)
         gcs_beat.close()  # ... then silence
         t_silent = time.monotonic()
         assert mon.wait(lambda: mon.mode == RETURN, GCS_LOSS_S + 10.0), mon.texts[-5:]
-        assert time.monotonic() - t_silent > GCS_LOSS_S - 1.5  # not before the timeout (the stranger's refused)
+        assert time.monotonic() - t_silent > GCS_LOSS_S - 1.5  # not before the timeout
         assert "Failsafe: GCS link lost, returning" in mon.texts
         on_the_ground(mon)
     finally:
-        gcs_beat.close(), beat.close()
-        gcs.close(), stranger.close()
+        if gcs_beat is not None:
+            gcs_beat.close()
+        if gcs is not None:
+            gcs.close()
+        beat.close(), stranger.close()
 
 
 # ============================================================================================ MAVProxy

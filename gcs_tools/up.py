@@ -32,7 +32,8 @@ from gcs_tools.launch import (AUTOPILOT_READY, PLANT_READY, FlightError, process
                               toml_dumps, wait_ready)
 from gcs_tools.session import format_session_summary, session_summary
 from gcs_tools.signing import add_signing_argument, signing_key_file
-from sitl_common.config import to_dict
+from sitl_common.config import ConfigError, to_dict
+from sitl_common.mavlink_signing import read_key_file
 from sitl_plant.config import PlantConfig
 
 GCS_LINE = "autopilot: GCS link: "
@@ -56,6 +57,11 @@ def resolve(args) -> tuple[PlantConfig, AutopilotConfig]:
                                                     "gcs.listen_port": args.gcs_port, "gcs.outputs": args.gcs_output,
                                                     "gcs.param_file": args.params,
                                                     "gcs.signing_key_file": signing_key_file(args)}))
+    if autopilot.gcs.signing_key_file:  # a key that cannot be read stops here, before anything starts
+        try:
+            read_key_file(autopilot.gcs.signing_key_file)
+        except ValueError as exc:
+            raise ConfigError(f"gcs.signing_key_file: {exc}") from None
     return plant, autopilot
 
 

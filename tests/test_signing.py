@@ -30,6 +30,7 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 from autopilot.config import GcsParams  # noqa: E402
 from autopilot.mavlink.gcs import GcsLink  # noqa: E402
 from gcs_tools.launch import TwoProcessFlight  # noqa: E402
+from sitl_common.config import ConfigError  # noqa: E402
 from sitl_common.mavlink_signing import Signing, key_from_text, read_key_file, timestamp_from_unix  # noqa: E402
 from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder, TlogWriter  # noqa: E402
 
@@ -271,6 +272,9 @@ def test_sitl_tools_and_sitl_up_take_the_key_file_from_the_flag_or_the_environme
     plant, autopilot = up.resolve(args)
     out = up.autopilot_args(args, autopilot, 0, 4560, tmp_path)
     assert out[out.index("--signing-key") + 1] == str(key_file)  # absolute: the autopilot runs elsewhere
+    argv = ["up", "--signing-key", "missing"]
+    with pytest.raises(ConfigError, match="gcs.signing_key_file: signing key file missing: cannot read it"):
+        up.resolve(cli.build_parser(argv).parse_args(argv))  # before anything starts
     monkeypatch.setenv("SITL_SIGNING_KEY", str(tmp_path / "missing"))
     assert cli.main(["arm", "--connect", "udpout:127.0.0.1:9", "--timeout", "0.1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

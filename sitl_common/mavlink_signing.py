@@ -79,6 +79,26 @@ def write_key_file(path: str | os.PathLike, key: bytes) -> None:
         raise
 
 
+def read_timestamp_file(path: str | os.PathLike) -> int | None:
+    """The timestamp a previous run saved (None: no file, or not a number)."""
+    try:
+        return max(0, int(Path(path).read_text().strip()))
+    except (OSError, ValueError):
+        return None
+
+
+def write_timestamp_file(path: str | os.PathLike, timestamp: int) -> None:
+    """Save ``timestamp`` atomically (a temp file renamed); OSError for the caller to report."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        tmp.write_text(f"{timestamp}\n")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def frame_is_signed(frame: bytes) -> bool:
     return len(frame) > 2 and frame[0] == 0xFD and bool(frame[2] & 0x01)
 
@@ -103,8 +123,17 @@ class Signing:
         self.key: bytes | None = None
         self.link_id = link_id & 0xFF
         self.timestamp = 0
+        #: a new stream's first timestamp must be above this: our timestamp saved before a restart (frames
+        #: captured before it cannot be replayed after it)
+        self.floor = 0
         self.streams: OrderedDict[tuple[int, int, int], int] = OrderedDict()
         self.set_key(key)
+
+    def resume(self, saved_timestamp: int, unix_s: float) -> None:
+        """Continue from a timestamp saved by the previous run (capped at the clock: a peer's clock running
+        ahead must not lock out everyone after a restart)."""
+        self.floor = min(saved_timestamp, timestamp_from_unix(unix_s))
+        self.timestamp = max(self.timestamp, self.floor)
 
     @property
     def active(self) -> bool:
@@ -131,7 +160,7 @@ class Signing:
     def check(self, frame: bytes, unix_s: float) -> str | None:
         """None when ``frame`` (a CRC-checked MAVLink 2 frame) is signed with our key and fresh; else why not:
         ``unsigned``, ``bad_signature``, ``replayed`` (not newer than its stream's last) or ``stale`` (a new
-        stream more than a minute behind)."""
+        stream more than a minute behind, or not after :attr:`floor`)."""
         if not frame_is_signed(frame):
             return "unsigned"
         if hashlib.sha256(self.key + frame[:-6]).digest()[:6] != frame[-6:]:
@@ -144,7 +173,7 @@ class Signing:
                 return "replayed"
             self.streams.move_to_end(stream)
         else:
-            if ts + REPLAY_WINDOW < max(self.timestamp, timestamp_from_unix(unix_s)):
+            if ts + REPLAY_WINDOW < max(self.timestamp, timestamp_from_unix(unix_s)) or ts <= self.floor:
                 return "stale"
             while len(self.streams) >= MAX_STREAMS:
                 self.streams.popitem(last=False)
@@ -154,4 +183,4 @@ class Signing:
 
 
 __all__ = ["Signing", "KEY_LEN", "SIGNATURE_LEN", "REPLAY_WINDOW", "SIGNING_EPOCH_UNIX_S", "timestamp_from_unix",
-           "key_from_text", "read_key_file", "write_key_file", "frame_is_signed", "frame_link_id", "frame_timestamp"]
+           "key_from_text", "read_key_file", "write_key_file", "read_timestamp_file", "write_timestamp_file", "frame_is_signed", "frame_link_id", "frame_timestamp"]

@@ -203,6 +203,29 @@ def test_setup_signing_signed_with_the_key_rotates_the_key_file(tmp_path):
     assert key_file.stat().st_mode & 0o077 == 0  # readable by its owner only
 
 
+def test_a_frame_signed_before_a_restart_cannot_be_replayed_after_it(tmp_path):
+    key_file = tmp_path / "signing.key"
+    key_file.write_text(PASSPHRASE)
+    link, gcs = gcs_link(key_file=str(key_file)), Client(KEY)
+    try:
+        arm = gcs.send(link.address, gcs.mav.command_long_encode(1, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0))
+        assert [m.get_type() for m in drain(link, 0.1)] == ["COMMAND_LONG"]
+    finally:
+        link.close()  # saves its timestamp beside the key
+    saved = int((tmp_path / "signing.key.timestamp").read_text())
+    assert saved >= link.signing.streams[(3, 255, 190)]
+    link = gcs_link(key_file=str(key_file))  # the next run
+    try:
+        gcs.send(link.address, arm)  # within the minute a new stream may lag: refused all the same
+        fresh = Client(KEY)
+        fresh.send(link.address, fresh.mav.command_long_encode(1, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0))
+        routed = drain(link, 0.1)
+        assert [m.get_srcSystem() for m in routed] == [255] and link.refused["stale"] == 1
+        assert link.signing.timestamp >= saved
+    finally:
+        gcs.close(), fresh.close(), link.close()
+
+
 def test_24_source_ports_do_not_evict_a_ground_station_or_a_signed_peer():
     # no key: a flood of new ports (GCS HEARTBEATs and all) churns among its own entries; the ground station that
     # was there first stays, talking at 1 Hz while the flood talks all the time

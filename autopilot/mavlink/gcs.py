@@ -44,7 +44,8 @@ from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
 from autopilot.mavlink.setpoints import SetpointService
 from autopilot.mavlink.telemetry import TelemetryService
-from sitl_common.mavlink_signing import Signing, frame_link_id, read_key_file, write_key_file
+from sitl_common.mavlink_signing import (Signing, frame_link_id, read_key_file, read_timestamp_file, write_key_file,
+                                         write_timestamp_file)
 from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, crc_x25, layout,
                                       parse_host_port, resolve_ipv4)
 from autopilot.vehicle.commander import FORCE_MAGIC
@@ -67,6 +68,7 @@ class PeerState:
     link_id: int | None = None  # the signing link id of its last signed frame
 
 
+TIMESTAMP_SAVE_S = 10.0  # how often the signing timestamp is saved (the spec asks for at least once a minute)
 #: Frames accepted unsigned while a key is set: RADIO_STATUS (radios that cannot sign; mavlink.io's example)
 UNSIGNED_ALLOWED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS})
 SETUP_SIGNING_ID = mavlink2.MAVLINK_MSG_ID_SETUP_SIGNING
@@ -123,6 +125,14 @@ class GcsLink(MavlinkSocket):
                                      f"{params.listen_host} (loopback); set gcs.listen_host = \"0.0.0.0\"")
         key = read_key_file(params.signing_key_file) if params.signing_key_file else None
         self.signing = Signing(key)
+        #: our signing timestamp, saved beside the key file every TIMESTAMP_SAVE_S and at close (the spec's
+        #: "save the timestamp"): after a restart no frame signed before it is accepted
+        self.timestamp_file = params.signing_key_file + ".timestamp" if params.signing_key_file else None
+        self._saved_timestamp, self._next_save_s = 0, 0.0
+        if self.timestamp_file is not None:
+            saved = read_timestamp_file(self.timestamp_file)
+            if saved is not None:
+                self.signing.resume(saved, time.time())
         encoder = FrameEncoder(system_id, component_id, self.signing)
         decoder = DatagramDecoder(self._on_drop)
         try:
@@ -271,6 +281,26 @@ class GcsLink(MavlinkSocket):
         """A HEARTBEAT that counts (type MAV_TYPE_GCS; signed while a key is set) arrived within ``timeout_s``."""
         return self.last_gcs_heartbeat_s is not None and now_s - self.last_gcs_heartbeat_s < timeout_s
 
+    def save_timestamp(self, now_s: float, force: bool = False) -> None:
+        """Save the signing timestamp (at most every TIMESTAMP_SAVE_S, unless ``force``); an error is warned once
+        and saving stops, the link goes on."""
+        if self.timestamp_file is None or not self.signing.active or self.signing.timestamp == self._saved_timestamp:
+            return
+        if not force and now_s < self._next_save_s:
+            return
+        self._next_save_s = now_s + TIMESTAMP_SAVE_S
+        try:
+            write_timestamp_file(self.timestamp_file, self.signing.timestamp)
+            self._saved_timestamp = self.signing.timestamp
+        except OSError as exc:
+            self._log(f"warning: cannot save the signing timestamp to {self.timestamp_file} "
+                      f"({exc.strerror or exc}); not saved from now on")
+            self.timestamp_file = None
+
+    def close(self) -> None:
+        self.save_timestamp(0.0, force=True)
+        super().close()
+
     def expire(self, now_s: float) -> None:
         """Forget peers silent for ``peer_timeout_s`` (outputs always stay)."""
         while self.peers:
@@ -407,6 +437,7 @@ class GroundStationLink:
 
     def poll(self, now_s: float) -> None:
         self.link.expire(now_s)
+        self.link.save_timestamp(now_s)
 
     def next_deadline_s(self) -> float:
         return self.telemetry.next_deadline_s()

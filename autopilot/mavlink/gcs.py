@@ -44,8 +44,8 @@ from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
 from autopilot.mavlink.setpoints import SetpointService
 from autopilot.mavlink.telemetry import TelemetryService
-from sitl_common.mavlink_signing import (Signing, frame_link_id, read_key_file, read_timestamp_file, write_key_file,
-                                         write_timestamp_file)
+from sitl_common.mavlink_signing import (REPLAY_WINDOW, Signing, frame_link_id, read_key_file, read_timestamp_file,
+                                         timestamp_from_unix, write_key_file, write_timestamp_file)
 from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, crc_x25, layout,
                                       parse_host_port, resolve_ipv4)
 from autopilot.vehicle.commander import FORCE_MAGIC
@@ -236,7 +236,8 @@ class GcsLink(MavlinkSocket):
                           f"with the current key; counted, further ones silently)")
             return
         key = bytes(msg.secret_key)
-        self.signing.set_key(key, msg.initial_timestamp)
+        # an initial timestamp far ahead of the clock would make every new stream "stale": at most a minute ahead
+        self.signing.set_key(key, min(msg.initial_timestamp, timestamp_from_unix(time.time()) + REPLAY_WINDOW))
         self.counters["setup_signing"] += 1
         for state in self.peers.values():
             state.authenticated = False

@@ -72,3 +72,13 @@ def host_network():
     finally:
         _setns(private)
         os.close(private)
+
+
+#: The longest test files (minutes each: real-time MAVSDK examples, the Docker images and stack, the README's
+#: commands, Table 1's twenty flights) go first, so the two workers start on different ones and finish together.
+LONGEST_FIRST = ("test_mavsdk_examples.py", "test_compose.py", "test_readme.py", "test_paper_flight.py")
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(LONGEST_FIRST)))  # stable: files keep their order

@@ -76,7 +76,8 @@ def host_network():
 
 #: The longest test files (minutes each: real-time MAVSDK examples, the Docker images and stack, the README's
 #: commands, Table 1's twenty flights) go first, so the two workers start on different ones and finish together.
-LONGEST_FIRST = ("test_mavsdk_examples.py", "test_compose.py", "test_readme.py", "test_paper_flight.py")
+LONGEST_FIRST = ("test_mavsdk_examples.py", "test_compose.py", "test_readme.py", "test_paper_flight.py",
+                 "test_qgc_sequence.py")
 
 
 def pytest_collection_modifyitems(config, items) -> None:

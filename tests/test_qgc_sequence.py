@@ -7,8 +7,8 @@ and its retries (only the message requests are retried, ``confirmation`` = attem
 exact fields QGC's PX4 plugin uses (cited per step). The tests run in file order and continue one session:
 
 connect (AUTOPILOT_VERSION, PROTOCOL_VERSION, component metadata refused, every parameter, mission / fence / rally
-download) → mode change by SET_MODE → Takeoff (NAV_TAKEOFF disarmed, then arm) → Pause → Go to location → Orbit →
-Land → Start Mission (upload, Mission mode by SET_MODE, then arm) → RTL by SET_MODE. Last, on the same vehicle,
+download) → mode change by SET_MODE → Takeoff (NAV_TAKEOFF disarmed, then arm) → Pause → Go to location →
+Orbit → Land → Start Mission (upload, Mission mode by SET_MODE, then arm) → RTL by SET_MODE. Last, on the same vehicle,
 MAVProxy (a real ``mavproxy.py`` driven through stdin, docs/px4-interface.md §12.2) loads a QGC WPL 110 file with
 ``wp load``: its line 0 (home) must not be flown.
 

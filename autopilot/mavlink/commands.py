@@ -8,8 +8,9 @@ A retransmission — the same command with the same frame and params from the sa
 either with ``confirmation > 0`` within ``retry_window_s`` or within ``duplicate_window_s`` — is not applied
 again: it is re-acknowledged with the first result. Commands registered ``repeatable`` (the message requests:
 REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, …) are answered in full on every copy: MAVSDK sends the same
-request twice (its core and its Info plugin) and each copy must get its message. Cost per message is O(1) (a bounded memory of recent
-commands); handler calls are rate limited (beyond ``max_rate_hz`` → MAV_RESULT_TEMPORARILY_REJECTED).
+request twice (its core and its Info plugin) and each copy must get its message. Cost per message is O(1) (a
+bounded memory of recent commands); handler calls are rate limited (beyond ``max_rate_hz`` →
+MAV_RESULT_TEMPORARILY_REJECTED).
 """
 
 from __future__ import annotations

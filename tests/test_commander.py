@@ -392,6 +392,18 @@ def test_gcs_loss_triggers_the_configured_action_once(action, mode):
     assert "GCS link regained" in f.texts and f.log[-1][1].system_status == mavlink.MAV_STATE_ACTIVE
 
 
+def test_a_gcs_loss_while_already_returning_is_announced_without_an_action():
+    f = Flight(overrides={"failsafe": {"gcs_loss_action": 2}})
+    f.takeoff(5.0)
+    f.run(3.0)
+    f.cmd.return_to_launch()
+    f.run(0.5)
+    f.inputs.gcs_link_alive = False  # e.g. the script that asked for the return exits
+    f.run(2.0)
+    assert f.cmd.mode is FlightMode.RETURN
+    assert [t for t in f.texts if t.startswith("Failsafe: GCS")] == ["Failsafe: GCS link lost"]
+
+
 def test_no_gcs_failsafe_without_a_gcs_or_on_the_ground():
     f = Flight(gcs=False)  # a script that never sends HEARTBEAT: nothing to lose
     f.takeoff(5.0)

@@ -250,7 +250,9 @@ class Commander:
         inputs, nav = self._inputs, self.nav
         action = FailsafeAction.NONE
         for ev in events:
-            nav.announce(ev.severity, ev.text)
+            # an action the current mode already covers (Return while returning or landing) is not announced as
+            # taken: "Failsafe: GCS link lost" alone
+            nav.announce(ev.severity, ev.text if self._takes(ev.action) else ev.text.partition(",")[0])
             action = max(action, ev.action)
         if action is FailsafeAction.DISARM:
             self._disarm("")
@@ -267,6 +269,14 @@ class Commander:
             self._enter(FlightMode.RETURN)
         elif action is FailsafeAction.HOLD and self.mode not in (FlightMode.LAND, FlightMode.RETURN):
             self._enter(FlightMode.HOLD)
+
+    def _takes(self, action: FailsafeAction) -> bool:
+        """Whether a failsafe asking for ``action`` changes what the vehicle does now (as _apply_failsafes acts)."""
+        if action in (FailsafeAction.RETURN, FailsafeAction.HOLD):
+            return self.mode not in (FlightMode.LAND, FlightMode.RETURN)
+        if action is FailsafeAction.LAND:
+            return self.mode is not FlightMode.LAND
+        return True
 
     @property
     def geofence_enabled(self) -> bool:

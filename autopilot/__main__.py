@@ -2,7 +2,7 @@
 
     autopilot [--config FILE] [--plant HOST:PORT] [--bind HOST:PORT] [--scenario {none,paper}]
               [--controller NAME] [--log-dir DIR] [--seed N]
-              [--gcs-port N] [--gcs-output HOST:PORT ...] [--params FILE] [--no-gcs]
+              [--sysid N] [--gcs-port N] [--gcs-output HOST:PORT ...] [--params FILE] [--no-gcs]
               [--zenoh-connect ENDPOINT] [--zenoh-listen ENDPOINT] [--zenoh-config FILE] [--zenoh-vehicle ID]
               [--no-zenoh] [--rt-priority N]
 
@@ -47,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-dir", metavar="DIR", help="write autopilot.csv, autopilot_timing.csv, autopilot.tlog here")
     p.add_argument("--seed", type=int, metavar="N", help="the run's seed (recorded with the logs)")
     g = p.add_argument_group("ground stations (docs/gcs-telemetry.md)")
+    g.add_argument("--sysid", type=int, metavar="N", help="the vehicle's MAVLink system id, MAV_SYS_ID (default 1)")
     g.add_argument("--gcs-port", type=int, metavar="N", help="GCS link port to listen on (default 18570; 0 = any)")
     g.add_argument("--gcs-output", metavar="HOST:PORT", action="append", default=None,
                    help="send telemetry here (repeatable; default 127.0.0.1:14550 and 127.0.0.1:14540)")
@@ -83,6 +84,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict:
     put("run", "seed", args.seed)
     put("controller", "name", args.controller)
     put("log", "dir", args.log_dir)
+    put("gcs", "system_id", args.sysid)
     put("gcs", "listen_port", args.gcs_port)
     put("gcs", "outputs", args.gcs_output)
     put("gcs", "param_file", args.params)

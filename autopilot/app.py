@@ -26,14 +26,12 @@ from autopilot.core import VehicleCore, stderr_log
 from autopilot.flightlog import FlightLog
 from autopilot.mavlink.hil import HIL_SENSOR, HilLink
 from autopilot.mavlink.router import Router
+from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID  # the defaults; config.gcs.system_id flies
 from autopilot.timing import TickTimer
 from autopilot.vehicle.vehicle import Vehicle
 from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, resolve_ipv4
 from sitl_common.logfile import write_json
 from sitl_common.tickloop import IdleCollector
-
-SYSTEM_ID = 1
-COMPONENT_ID = 1
 
 
 # --- the process -------------------------------------------------------------------------------------------------
@@ -64,8 +62,8 @@ class AutopilotApp:
         self.tlog = TlogWriter(log_dir / "autopilot.tlog", emit=log) if log_dir is not None and config.log.tlog \
             else None
         self.decoder = DatagramDecoder(self._on_drop)
-        self.hil_socket = MavlinkSocket((hil.bind_host, hil.bind_port), FrameEncoder(SYSTEM_ID, COMPONENT_ID),
-                                        self.decoder, self.tlog)
+        self.hil_socket = MavlinkSocket((hil.bind_host, hil.bind_port),
+                                        FrameEncoder(config.gcs.system_id, COMPONENT_ID), self.decoder, self.tlog)
         self.timer = TickTimer(1.0 / config.controller.rate_hz)
         self.gc = IdleCollector()
         first = [controller]  # an injected controller flies the first vehicle; later ones are built

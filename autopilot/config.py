@@ -375,6 +375,7 @@ class GcsParams:
     """Ground-station link (autopilot/mavlink/gcs.py): one UDP socket, PX4 SITL's ports by default."""
 
     enabled: bool = True
+    system_id: int = 1  # the vehicle's MAVLink sysid on every link, MAV_SYS_ID (sitl up --vehicles N: 1..N)
     listen_host: str = "0.0.0.0"
     listen_port: int = 18570  # PX4 SITL's GCS-link port; 0 = any free port; in use: any free port, warned
     outputs: tuple[str, ...] = ("127.0.0.1:14550", "127.0.0.1:14540")  # QGroundControl, MAVSDK/APIs
@@ -385,6 +386,8 @@ class GcsParams:
     rates: GcsRates = field(default_factory=GcsRates)
 
     def validate(self) -> None:
+        check(1 <= self.system_id <= 254, "system_id", "must be in [1, 254] (0 is broadcast, 255 the GCS's)",
+              self.system_id)
         check(0 <= self.listen_port < 65536, "listen_port", "must be a UDP port (0 = any free port)",
               self.listen_port)
         for i, out in enumerate(self.outputs):

@@ -109,7 +109,7 @@ class CommandService:
                                                req.source[0], req.source[1]), req.peer)
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
-        if not addressed_to_us(msg):
+        if not addressed_to_us(msg, self.mav.srcSystem):
             return
         req = request_from_message(msg, peer)
         key = _key(req)

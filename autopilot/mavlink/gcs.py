@@ -268,7 +268,7 @@ class GroundStationLink:
         self.config = config
         self.vehicle = vehicle
         self._clock = clock
-        self.link = GcsLink(config.gcs, tlog=tlog, log=log, clock=clock)
+        self.link = GcsLink(config.gcs, tlog=tlog, log=log, clock=clock, system_id=config.gcs.system_id)
         send, mav = self.link.send, self.link.mav
         self.store = store if store is not None else ParamStore(config)
         self.store.on_change = self._on_param_change
@@ -281,7 +281,7 @@ class GroundStationLink:
                                           mission_current=self.missions.current_message, status=self._sys_status)
         self.telemetry.register_commands(self.commands, clock)
         register_vehicle_commands(self.commands, vehicle, self.missions)
-        self.setpoints = SetpointService(vehicle)  # offboard setpoints, MANUAL_CONTROL, DO_ORBIT
+        self.setpoints = SetpointService(vehicle, config.gcs.system_id)  # offboard setpoints, MANUAL_CONTROL, DO_ORBIT
         self.setpoints.register_commands(self.commands)
         self.router = router
         for service in (self, self.params, self.missions, self.commands, self.telemetry, self.setpoints):

@@ -156,7 +156,7 @@ class MissionService:
         self.executor.replace(mission)  # MISSION_CURRENT follows at the next poll, after the final ACK
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
-        if not addressed_to_us(msg):
+        if not addressed_to_us(msg, self.mav.srcSystem):
             return
         self._now_s = now_s
         kind = msg.get_type()

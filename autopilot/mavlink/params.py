@@ -229,6 +229,8 @@ NOT_PARAMETERS: dict[str, str] = {
     "zenoh.config_file": "Zenoh configuration file",
     "zenoh.queue_size": "Zenoh publish queue, allocated when the bridge starts",
     "gcs.enabled": "GCS link set-up, fixed when the process starts",
+    "gcs.system_id": "the vehicle's MAVLink identity (PX4's MAV_SYS_ID), fixed when the process starts: a flag "
+                     "(--sysid; sitl up --vehicles sets 1..N), not a saved parameter that could clone a vehicle",
     "gcs.listen_host": "GCS link address, fixed when the process starts",
     "gcs.listen_port": "GCS link port, fixed when the process starts",
     "gcs.outputs": "GCS link destinations, fixed when the process starts",
@@ -550,7 +552,7 @@ class ParamService:
                                            s.type, len(self.store), index)
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
-        if not addressed_to_us(msg):
+        if not addressed_to_us(msg, self.mav.srcSystem):
             return
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":

@@ -32,7 +32,7 @@ from typing import Any, Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink.commands import CommandRequest, CommandService
-from autopilot.mavlink.service import Peer, addressed_to_us
+from autopilot.mavlink.service import SYSTEM_ID, Peer, addressed_to_us
 from autopilot.mathutil import all_finite
 from autopilot.vehicle.mission import GLOBAL_FRAMES
 from autopilot.vehicle.navigator.offboard import (BODY, BODY_OFFSET, GLOBAL_AMSL, GLOBAL_RELATIVE, LOCAL,
@@ -156,8 +156,9 @@ class SetpointService:
     handles = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET",
                          "MANUAL_CONTROL"})
 
-    def __init__(self, vehicle: VehicleFn) -> None:
+    def __init__(self, vehicle: VehicleFn, system_id: int = SYSTEM_ID) -> None:
         self.vehicle = vehicle
+        self.system_id = system_id  # ours: MANUAL_CONTROL.target and the setpoints' target_system
         self._commander = None  # whose streams the times below are (a rebuilt vehicle starts afresh)
         self._offboard_s: float | None = None
         self._manual_s: float | None = None
@@ -178,9 +179,9 @@ class SetpointService:
     def handle(self, msg, peer: Peer, now_s: float) -> None:
         kind = msg.get_type()
         if kind == "MANUAL_CONTROL":
-            if msg.target not in (0, 1):
+            if msg.target not in (0, self.system_id):
                 return
-        elif not addressed_to_us(msg):
+        elif not addressed_to_us(msg, self.system_id):
             return
         c = self._current()
         if c is None:

@@ -414,7 +414,7 @@ class TelemetryService:
         if name == "HEARTBEAT":
             return heartbeat(mav, snap)
         if name == "AUTOPILOT_VERSION":
-            return autopilot_version(mav)
+            return autopilot_version(mav, mav.srcSystem)
         if name == "PROTOCOL_VERSION":
             return protocol_version()
         if name == "MISSION_CURRENT":

@@ -235,6 +235,13 @@ def run_monitor(args: argparse.Namespace) -> int:
                 view.alive[vehicle] = True
             if vehicles:
                 _snapshots(session, view, key, args.timeout)
+            deadline = time.monotonic() + args.timeout
+            while time.monotonic() < deadline:  # a vehicle that joined a moment ago: its queryable comes later
+                missing = [v for v in vehicles if "snapshot" not in view.latest.get(v, {})]
+                if not missing:
+                    break
+                for vehicle in missing:
+                    _snapshots(session, view, vehicle_key(vehicle), min(1.0, args.timeout))
             if not view.latest and not vehicles:
                 print(f"sitl monitor: no vehicle {'' if key == 'sitl/*' else key + ' '}found within "
                       f"{args.timeout:g} s", file=sys.stderr)

@@ -14,20 +14,31 @@ severe Von Kármán turbulence), ``light``/``moderate`` the same mean with milde
 
 Logs (plant.csv, autopilot.csv, tlogs, summaries, process output) go to ``--log-dir`` and stay there; without
 it to a temporary folder that is deleted on stop unless ``--keep`` is given. Either way the folder is printed.
+
+Several vehicles (``--vehicles N``, gcs_tools/fleet.py), numbered as PX4's multi-vehicle SITL numbers its
+instances: vehicle i has MAVLink sysid i, its plant on HIL port 4560+i-1, its GCS link on 18570+i-1 sending to
+the shared 14550 (QGroundControl shows them all) and to 14540+i-1 (MAVSDK), Zenoh keys sitl/<i>/..., its own
+log folder (vehicle-<i>/) and parameter file (autopilot_params-<i>.json for i > 1), and stands 3(i-1) m north
+of vehicle 1. Address one with ``sitl takeoff --vehicle 2``, ``sitl mission run --vehicle 2 FILE``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import signal
+import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-from autopilot.config import AutopilotConfig
+from autopilot.config import AutopilotConfig, ZenohParams
 from gcs_tools.configs import autopilot_config, flags, plant_config
+from gcs_tools.fleet import (MAX_VEHICLES, QGC_PORT, connectable, vehicle_autopilot, vehicle_log_dir,
+                             vehicle_plant)
 from gcs_tools.launch import (AUTOPILOT_READY, PLANT_READY, FlightError, process_error, spawn_logged, terminate,
                               toml_dumps, wait_ready)
 from gcs_tools.session import format_session_summary, session_summary
@@ -65,20 +76,77 @@ def plant_args(plant: PlantConfig, config_file: Path, log_dir: Path) -> list[str
             "--restart-on-peer-change", "--log-dir", str(log_dir)]
 
 
-def autopilot_args(args, autopilot: AutopilotConfig, seed: int, plant_port: int, log_dir: Path) -> list[str]:
+def autopilot_args(args, autopilot: AutopilotConfig, seed: int, plant_port: int, log_dir: Path,
+                   zenoh_connect: list[str] | None = None) -> list[str]:
+    """The autopilot's command line; ``autopilot`` is this vehicle's configuration (gcs_tools.fleet), whose
+    identity (sysid, GCS port and outputs, parameter file, Zenoh key space) goes as flags, so that neither the
+    environment nor the file can give two vehicles the same one. ``zenoh_connect``: where a second vehicle
+    joins the first's Zenoh session (default: ``--zenoh-connect`` / ``--zenoh-listen`` as given)."""
     gcs = autopilot.gcs
     out = ["-m", "autopilot", "--plant", f"127.0.0.1:{plant_port}", "--scenario", "none", "--seed", str(seed),
-           "--controller", autopilot.controller.name, "--gcs-port", str(gcs.listen_port), "--params", gcs.param_file,
-           "--log-dir", str(log_dir)]
-    for o in args.gcs_output or ():
+           "--controller", autopilot.controller.name, "--sysid", str(gcs.system_id),
+           "--gcs-port", str(gcs.listen_port), "--params", gcs.param_file, "--log-dir", str(log_dir),
+           "--zenoh-vehicle", autopilot.zenoh.vehicle]
+    for o in gcs.outputs:
         out += ["--gcs-output", o]
-    for endpoint in args.zenoh_connect or ():
-        out += ["--zenoh-connect", endpoint]
-    for endpoint in args.zenoh_listen or ():
-        out += ["--zenoh-listen", endpoint]
+    if zenoh_connect is not None:  # the default listen endpoint given with a connect one means: no listener
+        out += [a for e in zenoh_connect for a in ("--zenoh-connect", e)] + ["--zenoh-listen", ZenohParams().listen[0]]
+    else:
+        for endpoint in args.zenoh_connect or ():
+            out += ["--zenoh-connect", endpoint]
+        for endpoint in args.zenoh_listen or ():
+            out += ["--zenoh-listen", endpoint]
     if args.autopilot_config:
         out += ["--config", str(Path(args.autopilot_config).resolve())]
     return out
+
+
+def zenoh_join(args, autopilot: AutopilotConfig) -> list[str] | None:
+    """Where vehicles 2..N join Zenoh: nowhere new when every vehicle joins a router (``--zenoh-connect`` or
+    the configuration's ``zenoh.connect``, or a json5 file); else vehicle 1's own listen endpoints, so one
+    client on tcp/127.0.0.1:7447 (``sitl monitor``) sees the whole fleet through vehicle 1 (a Zenoh peer
+    routes for its clients)."""
+    z = autopilot.zenoh
+    if args.zenoh_connect or z.connect or z.config_file or os.environ.get("ZENOH_CONFIG"):
+        return None
+    return [connectable(e) for e in (args.zenoh_listen or z.listen)]
+
+
+@dataclass
+class VehicleProcesses:
+    """One vehicle of ``sitl up``: its configurations, log folder and processes."""
+
+    index: int
+    plant_cfg: PlantConfig
+    autopilot_cfg: AutopilotConfig
+    log_dir: Path
+    plant: subprocess.Popen | None = None
+    autopilot: subprocess.Popen | None = None
+    plant_port: int = 0
+
+    @property
+    def name(self) -> str:
+        return f"vehicle {self.index}"
+
+    def processes(self):
+        return (("sitl-plant", self.plant, self.log_dir / "plant.log"),
+                ("autopilot", self.autopilot, self.log_dir / "autopilot.log"))
+
+
+def start_plant(v: VehicleProcesses) -> None:
+    v.log_dir.mkdir(parents=True, exist_ok=True)
+    tree = to_dict(v.plant_cfg)
+    for section in ("link", "log"):  # the flags carry these
+        tree.pop(section)
+    config_file = v.log_dir / "plant_config.toml"
+    config_file.write_text(toml_dumps(tree))
+    v.plant = spawn_logged(plant_args(v.plant_cfg, config_file, v.log_dir), v.log_dir / "plant.log")
+
+
+def log_line(path: Path, prefix: str, default: str) -> str:
+    """The rest of the first line of a process log that starts with ``prefix``."""
+    text = path.read_text(errors="replace")
+    return next((line[len(prefix):] for line in text.splitlines() if line.startswith(prefix)), default)
 
 
 def describe_wind(plant: PlantConfig) -> str:
@@ -92,45 +160,42 @@ def describe_wind(plant: PlantConfig) -> str:
 
 def run(args) -> int:
     plant_cfg, ap_cfg = resolve(args)
+    n = args.vehicles
+    if not 1 <= n <= MAX_VEHICLES:
+        print(f"sitl up: error: --vehicles must be in [1, {MAX_VEHICLES}] (got {n})", file=sys.stderr)
+        return 2
     keep = args.log_dir is not None or args.keep
     run_dir = Path(args.log_dir).resolve() if args.log_dir else Path(tempfile.mkdtemp(prefix="sitl-up-"))
     run_dir.mkdir(parents=True, exist_ok=True)
-    tree = to_dict(plant_cfg)
-    for section in ("link", "log"):  # the flags carry these
-        tree.pop(section)
-    config_file = run_dir / "plant_config.toml"
-    config_file.write_text(toml_dumps(tree))
-    plant = autopilot = None
+    fleet = [VehicleProcesses(i, vehicle_plant(plant_cfg, i), vehicle_autopilot(ap_cfg, i, n),
+                              vehicle_log_dir(run_dir, i, n)) for i in range(1, n + 1)]
+    join = zenoh_join(args, ap_cfg) if n > 1 else None
     started = False
     stopping = []
     previous = {s: signal.signal(s, lambda *_: stopping.append(True)) for s in (signal.SIGINT, signal.SIGTERM)}
     status = 0
     try:
-        plant = spawn_logged(plant_args(plant_cfg, config_file, run_dir), run_dir / "plant.log")
-        m = wait_ready(plant, run_dir / "plant.log", PLANT_READY, "sitl-plant")
-        plant_port = int(m.group(2))
-        autopilot = spawn_logged(autopilot_args(args, ap_cfg, plant_cfg.sim.seed, plant_port, run_dir), run_dir / "autopilot.log")
-        wait_ready(autopilot, run_dir / "autopilot.log", AUTOPILOT_READY, "autopilot")
+        for v in fleet:  # every plant first, then every autopilot: the start-ups overlap
+            start_plant(v)
+        for v in fleet:
+            m = wait_ready(v.plant, v.log_dir / "plant.log", PLANT_READY, "sitl-plant")
+            v.plant_port = int(m.group(2))
+            v.autopilot = spawn_logged(autopilot_args(args, v.autopilot_cfg, v.plant_cfg.sim.seed, v.plant_port,
+                                                      v.log_dir, join if v.index > 1 else None),
+                                       v.log_dir / "autopilot.log")
+        for v in fleet:
+            wait_ready(v.autopilot, v.log_dir / "autopilot.log", AUTOPILOT_READY, "autopilot")
         started = True
-        text = (run_dir / "autopilot.log").read_text(errors="replace")
-        gcs = next((line[len(GCS_LINE):] for line in text.splitlines() if line.startswith(GCS_LINE)), "disabled")
-        zenoh = next((line[len(ZENOH_LINE):] for line in text.splitlines() if line.startswith(ZENOH_LINE)), "off")
-        print(f"sitl up: plant on {plant_cfg.link.listen_host}:{plant_port} (real time "
-              f"x{plant_cfg.link.speed_factor:g}; {describe_wind(plant_cfg)}), controller {ap_cfg.controller.name}, "
-              f"autopilot GCS link {gcs}")
-        print("  QGroundControl: just start it (it listens on UDP 14550)   MAVSDK: udpin://0.0.0.0:14540")
-        print("  pymavlink / MAVProxy: udpin:0.0.0.0:14550   sitl mission run FILE, sitl takeoff, sitl land ...")
-        print(f"  Zenoh: {zenoh}   sitl monitor")
-        print(f"  logs: {run_dir}" + ("" if keep else " (deleted on stop; --keep or --log-dir DIR keeps them)")
-              + ("   Ctrl-C stops both" if not args.duration else f"   stops after {args.duration:g} s"), flush=True)
+        print_banner(args, fleet, run_dir, keep)
         deadline = time.monotonic() + args.duration if args.duration else None
         while not stopping and (deadline is None or time.monotonic() < deadline):
-            for name, proc, log in (("sitl-plant", plant, "plant.log"), ("autopilot", autopilot, "autopilot.log")):
-                if proc.poll() is not None:
-                    print(f"sitl up: error: {process_error(name, proc, run_dir / log)}", file=sys.stderr)
-                    status = 1
-                    break
-            if status:
+            gone = next(((v, name, proc, log) for v in fleet for name, proc, log in v.processes()
+                         if proc.poll() is not None), None)
+            if gone is not None:
+                v, name, proc, log = gone
+                where = f"{v.name}: " if n > 1 else ""
+                print(f"sitl up: error: {where}{process_error(name, proc, log)}", file=sys.stderr)
+                status = 1
                 break
             time.sleep(0.2)
         print("sitl up: stopping", flush=True)
@@ -139,22 +204,59 @@ def run(args) -> int:
         print(f"sitl up: error: {exc}", file=sys.stderr)
         return 1
     finally:
-        terminate(autopilot)
-        terminate(plant)
+        for v in fleet:
+            terminate(v.autopilot)
+        for v in fleet:
+            terminate(v.plant)
         for s, handler in previous.items():
             signal.signal(s, handler)
         if started:
-            for line in format_session_summary(session_summary(run_dir, plant_cfg.sim.control_rate_hz)):
-                print(f"  {line}")
+            for v in fleet:
+                if n > 1:
+                    print(f"  {v.name}:")
+                for line in format_session_summary(session_summary(v.log_dir, v.plant_cfg.sim.control_rate_hz)):
+                    print(f"  {'  ' if n > 1 else ''}{line}")
         if keep:
             print(f"sitl up: logs kept in {run_dir}", flush=True)
         else:
             shutil.rmtree(run_dir, ignore_errors=True)
 
 
+def print_banner(args, fleet: list[VehicleProcesses], run_dir: Path, keep: bool) -> None:
+    """What is running and how to reach it: one block for one vehicle (as ever), one line per vehicle for more."""
+    first = fleet[0]
+    plant_cfg, ap_cfg = first.plant_cfg, first.autopilot_cfg
+    zenoh = log_line(first.log_dir / "autopilot.log", ZENOH_LINE, "off")
+    where = f"real time x{plant_cfg.link.speed_factor:g}; {describe_wind(plant_cfg)}"
+    if len(fleet) == 1:
+        print(f"sitl up: plant on {plant_cfg.link.listen_host}:{first.plant_port} ({where}), controller "
+              f"{ap_cfg.controller.name}, autopilot GCS link {log_line(first.log_dir / 'autopilot.log', GCS_LINE, 'disabled')}")
+        print("  QGroundControl: just start it (it listens on UDP 14550)   MAVSDK: udpin://0.0.0.0:14540")
+        print("  pymavlink / MAVProxy: udpin:0.0.0.0:14550   sitl mission run FILE, sitl takeoff, sitl land ...")
+    else:
+        print(f"sitl up: {len(fleet)} vehicles ({where}), controller {ap_cfg.controller.name}; QGroundControl "
+              f"(UDP 14550) shows them all")
+        for v in fleet:
+            g = v.autopilot_cfg.gcs
+            api = next((o.rpartition(":")[2] for o in g.outputs if int(o.rpartition(":")[2]) != QGC_PORT), None)
+            print(f"  {v.name}: sysid {g.system_id}, plant {v.plant_cfg.link.listen_host}:{v.plant_port}, GCS link "
+                  f"{log_line(v.log_dir / 'autopilot.log', GCS_LINE, 'disabled')}"
+                  + (f" (MAVSDK udpin://0.0.0.0:{api})" if api else "")
+                  + f", Zenoh sitl/{v.autopilot_cfg.zenoh.vehicle}, logs {v.log_dir.name}/")
+        print("  sitl takeoff --vehicle N, sitl mission run --vehicle N FILE ... address one by sysid")
+    print(f"  Zenoh: {zenoh}   sitl monitor")
+    print(f"  logs: {run_dir}" + ("" if keep else " (deleted on stop; --keep or --log-dir DIR keeps them)")
+          + (("   Ctrl-C stops both" if len(fleet) == 1 else "   Ctrl-C stops them all") if not args.duration
+             else f"   stops after {args.duration:g} s"), flush=True)
+
+
 def register(sub) -> None:
     p = sub.add_parser("up", help="start plant (real time) and autopilot for a ground station",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--vehicles", type=int, default=1, metavar="N",
+                   help=f"N plants and N autopilots (1..{MAX_VEHICLES}), numbered as PX4's multi-vehicle SITL: vehicle "
+                        "i has sysid i, HIL port 4560+i-1, GCS link 18570+i-1, MAVSDK 14540+i-1, all on QGC's "
+                        "14550, Zenoh sitl/<i>, stands 3(i-1) m north of vehicle 1 (default 1)")
     p.add_argument("--speed-factor", type=float, default=None, metavar="X",
                    help="real-time speed factor (default: the plant configuration's link.speed_factor, 1)")
     p.add_argument("--wind-intensity", choices=("none", "light", "moderate", "severe"), default=None,

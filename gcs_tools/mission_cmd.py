@@ -47,6 +47,7 @@ class Link:
             raise VehicleError(f"cannot open {connect}: {exc}") from None
         self.mav = self.conn.mav
         self._next_heartbeat = 0.0
+        self._address = None  # the target's address, when several vehicles send to one listening port
         self.target = self._wait_vehicle(wait_s, system_id)
 
     def _heartbeat(self) -> None:
@@ -62,11 +63,21 @@ class Link:
             msg = self.recv("HEARTBEAT", min(0.5, deadline - time.monotonic()))
             if msg is not None and msg.get_srcComponent() == 1 and msg.type != self.mavutil.mavlink.MAV_TYPE_GCS \
                     and (system_id is None or msg.get_srcSystem() == system_id):
+                self._pin()
                 return msg.get_srcSystem(), 1
         raise VehicleError(f"no vehicle heard on {self.connect} within {wait_s:g} s "
                            f"(is the autopilot running and sending there?)")
 
+    def _pin(self) -> None:
+        """Remember where the target's last datagram came from. A listening (``udpin``) connection answers
+        whoever sent last; with several vehicles on 14550 that is any of them, so :meth:`send` puts the
+        target's address back first (one message a datagram, as the autopilot sends them)."""
+        if getattr(self.conn, "udp_server", False) and getattr(self.conn, "last_address", None):
+            self._address = self.conn.last_address
+
     def send(self, msg) -> None:
+        if self._address is not None:
+            self.conn.last_address = self._address
         self.conn.mav.send(msg)
 
     def recv(self, types: str | Sequence[str], timeout_s: float, where=None):
@@ -84,6 +95,8 @@ class Link:
                 continue
             if target is not None and msg.get_srcSystem() != target[0]:
                 continue
+            if target is not None:
+                self._pin()
             if where is None or where(msg):
                 return msg
 
@@ -314,16 +327,25 @@ def run(args) -> int:
             link.close()
 
 
-def register(sub) -> None:
-    p = sub.add_parser("mission", help="upload, download, clear or run a mission (.plan / QGC WPL 110)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def link_arguments() -> argparse.ArgumentParser:
+    """``--connect``, ``--timeout``, ``--vehicle``: how every command that flies one vehicle reaches it (a parent
+    parser for ``sitl mission …`` and ``sitl arm | takeoff | …``)."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
-                        help=f"pymavlink connection (default {DEFAULT_CONNECT}, where the autopilot sends to "
+                        help=f"pymavlink connection (default {DEFAULT_CONNECT}, where every vehicle sends to "
                              f"QGroundControl; or udpout:127.0.0.1:PORT to speak first)")
     common.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="wait this long for the vehicle's HEARTBEAT (default 10)")
-    common.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: the first heard)")
+    common.add_argument("--vehicle", "--sysid", dest="sysid", type=int, default=None, metavar="SYSID",
+                        help="the vehicle's MAVLink system id (sitl up --vehicles N: 1..N; default: the first "
+                             "heard)")
+    return common
+
+
+def register(sub) -> None:
+    p = sub.add_parser("mission", help="upload, download, clear or run a mission (.plan / QGC WPL 110)",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    common = link_arguments()
     msub = p.add_subparsers(dest="mission_command", metavar="ACTION")
     msub.required = True
     up = msub.add_parser("upload", parents=[common], help="upload a .plan or .waypoints file",

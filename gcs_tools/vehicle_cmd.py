@@ -14,11 +14,12 @@ import time
 
 from autopilot.vehicle.commander import FORCE_MAGIC
 from autopilot.vehicle.modes import SELECTABLE_MODES, decode_custom_mode, mode_from_name
-from gcs_tools.mission_cmd import DEFAULT_CONNECT, Link, VehicleError, _command
+from gcs_tools.mission_cmd import Link, VehicleError, _command, link_arguments
 
 COMMON = """\
 --connect as in `sitl mission`: by default udpin:0.0.0.0:14550 listens where the autopilot sends its
-QGroundControl stream (or udpout:127.0.0.1:18570 to speak first). Exit status: 0 accepted (and done, with
+QGroundControl stream (or udpout:127.0.0.1:18570 to speak first); --vehicle SYSID picks one of several
+(sitl up --vehicles N). Exit status: 0 accepted (and done, with
 --wait); 1 no vehicle heard, refused, or not done within --max-time; 2 bad arguments."""
 
 DESCRIPTIONS = {
@@ -183,12 +184,7 @@ def run(args) -> int:
 
 
 def register(sub) -> None:
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
-                        help=f"pymavlink connection (default {DEFAULT_CONNECT}; or udpout:127.0.0.1:18570)")
-    common.add_argument("--timeout", type=float, default=10.0, metavar="S",
-                        help="wait this long for the vehicle's HEARTBEAT (default 10)")
-    common.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: the first heard)")
+    common = link_arguments()
     waiting = argparse.ArgumentParser(add_help=False)
     waiting.add_argument("--wait", action="store_true", help="follow the vehicle until the action is done")
     waiting.add_argument("--max-time", type=float, default=300.0, metavar="S", help="give up waiting after S")

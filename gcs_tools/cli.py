@@ -22,7 +22,7 @@ COMMANDS = {"fly": "gcs_tools.fly", "report": "gcs_tools.report", "wind": "gcs_t
             "latency": "gcs_tools.latency", "monitor": "gcs_tools.monitor", "router": "gcs_tools.monitor",
             "record": "gcs_tools.record", "plot": "gcs_tools.record", "mission": "gcs_tools.mission_cmd",
             **{c: "gcs_tools.vehicle_cmd" for c in ("arm", "disarm", "takeoff", "land", "rtl", "mode")},
-            "up": "gcs_tools.up", "sweep": "gcs_tools.sweep", "tune": "gcs_tools.tune", "health": "gcs_tools.health"}
+            "up": "gcs_tools.up", "compose": "gcs_tools.compose_cmd", "sweep": "gcs_tools.sweep", "tune": "gcs_tools.tune", "health": "gcs_tools.health"}
 #: The modules that contribute subcommands, in help order.
 COMMAND_MODULES = tuple(dict.fromkeys(COMMANDS.values()))
 

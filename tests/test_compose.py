@@ -202,6 +202,56 @@ def test_ports_and_endpoints_agree_with_the_code(compose):
     assert f"127.0.0.1:{ap.gcs.listen_port}:{ap.gcs.listen_port}/udp" in services["autopilot"]["ports"]
 
 
+def sitl_compose(*args: str) -> str:
+    """The real `sitl compose …` command's output."""
+    return run([sys.executable, "-m", "gcs_tools.cli", "compose", *args]).stdout
+
+
+def test_the_generated_override_adds_vehicles_that_are_vehicle_1_but_for_their_identity(compose, tmp_path):
+    base = compose["services"]
+    override = tmp_path / "docker-compose.vehicles.yml"
+    override.write_text(sitl_compose("--vehicles", "3"))
+    added = load(override)
+    assert sorted(added["services"]) == ["autopilot-2", "autopilot-3", "plant-2", "plant-3"]
+    assert sorted(added["volumes"]) == ["autopilot-params-2", "autopilot-params-3"]
+    vehicle1 = {"plant": load_plant_config(environ=env_of(base["plant"])),
+                "autopilot": load_autopilot_config(environ=env_of(base["autopilot"]))}
+    for i in (2, 3):
+        plant, autopilot = added["services"][f"plant-{i}"], added["services"][f"autopilot-{i}"]
+        for name, service in (("plant", plant), ("autopilot", autopilot)):  # the rest is vehicle 1's, as it is
+            same = {k: v for k, v in base[name].items() if k not in ("build", "command", "environment", "ports",
+                                                                     "volumes", "depends_on", "healthcheck")}
+            assert {k: service[k] for k in same} == same, name
+            assert {k: v for k, v in service["healthcheck"].items() if k != "test"} == \
+                {k: v for k, v in base[name]["healthcheck"].items() if k != "test"}
+        # the plant: PX4's instance port, its own seed, 3 m north
+        p1, pi = parse_command(base["plant"]["command"]), parse_command(plant["command"])
+        assert pi.port == p1.port + i - 1 and (pi.realtime, pi.restart_on_peer_change) == (True, True)
+        cfg = load_plant_config(environ=env_of(plant))
+        assert cfg.sim.seed == vehicle1["plant"].sim.seed + i - 1
+        assert cfg.wind == vehicle1["plant"].wind and cfg.link.listen_host == vehicle1["plant"].link.listen_host
+        north_m = math.radians(cfg.sensors.home_lat_deg - vehicle1["plant"].sensors.home_lat_deg) * 6371000.0
+        assert north_m == pytest.approx(3.0 * (i - 1)) and cfg.sensors.home_lon_deg == pytest.approx(
+            vehicle1["plant"].sensors.home_lon_deg)
+        # the autopilot: sysid i, its plant, GCS port and outputs as PX4's instance i-1, key space sitl/<i>
+        assert parse_command(autopilot["command"]).plant == f"plant-{i}:{pi.port}"
+        ap, ap1 = load_autopilot_config(environ=env_of(autopilot)), vehicle1["autopilot"]
+        assert (ap.gcs.system_id, ap.zenoh.vehicle) == (i, str(i)) and ap1.gcs.system_id == 1
+        assert ap.gcs.listen_port == ap1.gcs.listen_port + i - 1 == 18570 + i - 1
+        assert ap.gcs.outputs == ("host.docker.internal:14550", f"host.docker.internal:{14540 + i - 1}")
+        assert ap.zenoh.connect == ap1.zenoh.connect and ap.zenoh.listen == ap1.zenoh.listen
+        assert ap.gcs.param_file == ap1.gcs.param_file and autopilot["volumes"] == [f"autopilot-params-{i}:/data"]
+        assert autopilot["ports"] == [f"127.0.0.1:{ap.gcs.listen_port}:{ap.gcs.listen_port}/udp"]
+        assert set(autopilot["depends_on"]) == {f"plant-{i}", "zenoh"}
+        check = parse_command(health_test(autopilot))
+        assert check.service == "autopilot" and check.vehicle == str(i) and check.connect[0] in ap.zenoh.listen
+    tool = compose_tool()
+    if tool is not None:  # and the compose tool takes it with both files
+        files = [a for f in (COMPOSE, OFFLINE, override) for a in ("-f", str(f))]
+        ok = subprocess.run([*tool, *files, "config", "-q"], capture_output=True, text=True)
+        assert ok.returncode == 0, ok.stderr
+
+
 def dockerfile_instructions() -> list[str]:
     """The Dockerfile's instructions, continuation lines joined, comments dropped."""
     text = re.sub(r"\\\n\s*", " ", (ROOT / "Dockerfile").read_text())
@@ -256,8 +306,13 @@ def run(args: list[str], timeout_s: float = 120.0, check: bool = True, env: dict
 class Stack:
     """The compose project under test: the tool, the files, the project name."""
 
-    def __init__(self, tool: list[str]):
-        self.base = [*tool, "-p", PROJECT, "-f", str(COMPOSE), "-f", str(OFFLINE)]
+    def __init__(self, tool: list[str], *extra: Path):
+        self.tool, self.extra = tool, extra
+        self.base = [*tool, "-p", PROJECT, *(a for f in (COMPOSE, OFFLINE, *extra) for a in ("-f", str(f)))]
+
+    def with_file(self, path: Path) -> "Stack":
+        """The same project with one more compose file (``sitl compose --vehicles N``'s override)."""
+        return Stack(self.tool, *self.extra, path)
 
     def __call__(self, *args: str, timeout_s: float = 180.0, check: bool = True) -> subprocess.CompletedProcess:
         return run([*self.base, *args], timeout_s, check)
@@ -301,15 +356,18 @@ class Stack:
 
 class GroundStation:
     """A pymavlink ground station (sysid 255, compid 190, as QGroundControl): a thread reads every message
-    and, when ``speak`` is set, sends our HEARTBEAT at 1 Hz (a ``udpout:`` link speaks first)."""
+    and, when ``speak`` is set, sends our HEARTBEAT at 1 Hz (a ``udpout:`` link speaks first). It flies vehicle
+    ``system_id`` and keeps that vehicle's messages; :attr:`heard` is every sysid whose HEARTBEAT arrived."""
 
-    def __init__(self, url: str, speak: bool):
+    def __init__(self, url: str, speak: bool, system_id: int = 1):
         os.environ.setdefault("MAVLINK20", "1")
         from pymavlink import mavutil
 
         self.ml = mavutil.mavlink
         self.conn = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="common")
         self.speak = speak
+        self.system_id = system_id
+        self.heard: set[int] = set()
         self.times: list[float] = []
         self.messages: list = []
         self._lock = threading.Lock()
@@ -329,7 +387,9 @@ class GroundStation:
                 msg = self.conn.recv_match(blocking=True, timeout=0.2)
             except OSError:
                 continue
-            if msg is not None and msg.get_type() != "BAD_DATA" and msg.get_srcSystem() == 1:
+            if msg is not None and msg.get_type() == "HEARTBEAT":
+                self.heard.add(msg.get_srcSystem())
+            if msg is not None and msg.get_type() != "BAD_DATA" and msg.get_srcSystem() == self.system_id:
                 with self._lock:
                     self.times.append(time.monotonic())
                     self.messages.append(msg)
@@ -353,11 +413,11 @@ class GroundStation:
             time.sleep(0.05)
 
     def command(self, command: int, *params: float) -> int:
-        """COMMAND_LONG to vehicle 1, resent with a rising ``confirmation`` until its COMMAND_ACK; → result."""
+        """COMMAND_LONG to our vehicle, resent with a rising ``confirmation`` until its COMMAND_ACK; → result."""
         params = (*params, *(0.0,) * (7 - len(params)))
         for confirmation in range(5):
             t = time.monotonic()
-            self.send(lambda mav: mav.command_long_send(1, 1, command, confirmation, *params))
+            self.send(lambda mav: mav.command_long_send(self.system_id, 1, command, confirmation, *params))
             ack = self.wait("COMMAND_ACK", lambda m: m.command == command, timeout_s=1.5, after=t)
             if ack is not None:
                 return ack.result
@@ -376,7 +436,7 @@ class GroundStation:
     def param(self, name: str, timeout_s: float = 3.0) -> float | None:
         for _ in range(3):
             t = time.monotonic()
-            self.send(lambda mav: mav.param_request_read_send(1, 1, name.encode(), -1))
+            self.send(lambda mav: mav.param_request_read_send(self.system_id, 1, name.encode(), -1))
             value = self.wait("PARAM_VALUE", lambda m: m.param_id == name, timeout_s, after=t)
             if value is not None:
                 return value.param_value
@@ -551,6 +611,34 @@ def test_a_restarted_autopilot_keeps_its_parameters_and_takes_the_plant_back(sta
     assert stack.gcs.param("MPC_XY_CRUISE") == pytest.approx(3.5)  # from /data, the volume
     plant_log = stack("logs", "plant").stdout
     assert "takes over" in plant_log and "flight restarted from t = 0" in plant_log, plant_log[-2000:]
+
+
+@needs_engine
+def test_a_second_vehicle_from_the_generated_override_flies_by_sysid_while_vehicle_1_stays_down(stack, tmp_path):
+    override = tmp_path / "docker-compose.vehicles.yml"
+    override.write_text(sitl_compose("--vehicles", "2"))
+    fleet = stack.with_file(override)
+    t0 = time.monotonic()
+    fleet("up", "-d", "plant-2", "autopilot-2")  # vehicle 1's services stay as they are
+    healthy_s = fleet.wait_health(("plant-2", "autopilot-2"), "healthy", HEALTHY_WITHIN_S)
+    print(f"\n[compose] vehicle 2 added: healthy {healthy_s:.1f} s after up returned "
+          f"({time.monotonic() - t0:.1f} s from up)")
+    gcs2 = GroundStation("udpout:127.0.0.1:18571", speak=True, system_id=2)  # vehicle 2's published port
+    try:
+        take_off(gcs2, 3.0)
+        assert {1, 2} <= stack.qgc.heard, stack.qgc.heard  # QGroundControl's 14550 on the host hears both
+        assert not stack.gcs.armed() and abs(stack.gcs.altitude_m()) < 0.3  # vehicle 1 stays on the ground
+        seen = run([sys.executable, "-m", "gcs_tools.cli", "monitor", "--once", "--connect", "tcp/127.0.0.1:7447",
+                    "--timeout", "5"]).stdout
+        rows = {m.group(1): line for line in seen.splitlines() if (m := re.match(r"\s*(\d+)\s", line))}
+        assert set(rows) == {"1", "2"} and "disarmed" in rows["1"] and "disarmed" not in rows["2"], seen
+        assert gcs2.command(gcs2.ml.MAV_CMD_NAV_LAND) == gcs2.ml.MAV_RESULT_ACCEPTED
+        wait_disarmed(gcs2, 40.0)
+        print(f"[compose] vehicle 2: takeoff to 3 m and landed by sysid, {time.monotonic() - t0:.1f} s in all")
+    finally:
+        gcs2.close()
+        fleet("rm", "-sf", "plant-2", "autopilot-2", check=False)  # vehicle 1's stack as the next test finds it
+        run(["docker", "volume", "rm", "-f", f"{PROJECT}_autopilot-params-2"], check=False)
 
 
 @needs_engine

@@ -24,8 +24,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 #: A ground station where QGroundControl listens (UDP 14550): for 3 s, which port each sysid's HEARTBEAT comes
-#: from and where its GLOBAL_POSITION_INT puts it; then a PARAM_SET to vehicle 2 at its GCS port (18571),
-#: and vehicle 2's PARAM_VALUE echo.
+#: from and where its GLOBAL_POSITION_INT puts it; then, at vehicle 2's GCS port (18571), a PARAM_SET for sysid 1
+#: and one for sysid 2, and the first PARAM_VALUE echo.
 GROUND_STATION = r"""
 import json, socket, time
 from pymavlink.dialects.v20 import common as m
@@ -47,7 +47,9 @@ for msg, addr in messages(time.monotonic() + 3.0):
         ports.setdefault(msg.get_srcSystem(), set()).add(addr[1])
     elif msg.get_type() == "GLOBAL_POSITION_INT":
         lat[msg.get_srcSystem()] = msg.lat * 1e-7
-s.sendto(mav.param_set_encode(2, 1, b"MPC_XY_CRUISE", 3.5, m.MAV_PARAM_TYPE_REAL32).pack(mav), ("127.0.0.1", 18571))
+for target, value in ((1, 4.5), (2, 3.5)):  # vehicle 2 must leave the one for sysid 1 alone
+    s.sendto(mav.param_set_encode(target, 1, b"MPC_XY_CRUISE", value, m.MAV_PARAM_TYPE_REAL32).pack(mav),
+             ("127.0.0.1", 18571))
 echo = None
 for msg, addr in messages(time.monotonic() + 5.0):
     if msg.get_type() == "PARAM_VALUE" and msg.param_id == "MPC_XY_CRUISE":
@@ -144,8 +146,8 @@ def test_a_ground_station_on_14550_hears_both_vehicles_each_from_its_own_port(fl
     assert seen["ports"] == {"1": [18570], "2": [18571]}, seen  # as QGroundControl sees two vehicles
     north_m = math.radians(seen["lat"]["2"] - seen["lat"]["1"]) * 6371000.0
     assert 2.0 < north_m < 4.0, seen  # vehicle 2 stands 3 m north of vehicle 1
-    assert seen["echo"] is not None and seen["echo"][:2] == [2, 18571], seen  # only vehicle 2 answered
-    assert abs(seen["echo"][2] - 3.5) < 1e-6
+    assert seen["echo"] is not None and seen["echo"][:2] == [2, 18571], seen  # vehicle 2 answered
+    assert abs(seen["echo"][2] - 3.5) < 1e-6, seen  # its own PARAM_SET, not the one for sysid 1
 
 
 def test_the_monitor_shows_both_vehicles_on_their_own_zenoh_keys(fleet):

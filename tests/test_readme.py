@@ -10,7 +10,7 @@ Substitution rules (the only differences from the README's text):
 
 1. durations: every `--duration S` becomes `--duration min(S, 2)`; a `sitl fly`, `sitl sweep` or `sitl tune`
    line without one gets `--duration 2`; `--seeds K` becomes `--seeds 2`, `--budget N` becomes `--budget
-   min(N, 4)`.
+   min(N, 5)` (the fewest `sitl tune` takes).
 2. `sitl up` gets `--speed-factor 4` (the ground-station block flies a takeoff, RTL and a mission).
 3. commands that run until Ctrl-C (`sitl up`, `sitl monitor` without `--once`) and lines ending in `&` run in
    the background: the next line starts once they printed their first line (at most 20 s; 2 s for `sitl
@@ -44,7 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 VENV = Path(sys.prefix) if (Path(sys.prefix) / "bin" / "sitl").exists() else None  # the venv running the tests
 MAX_DURATION_S = 2.0
 SEEDS = 2
-BUDGET = 4
+BUDGET = 5  # sitl tune refuses fewer (--budget: must be >= 5)
 SPEED_FACTOR = 4
 FIRST_LINE_S = 20.0
 COMMAND_TIMEOUT_S = 240.0
@@ -175,7 +175,7 @@ def test_shorten_follows_the_documented_rules():
     assert shorten("sitl fly paper --inprocess --seeds 10 --out x") == \
         "sitl fly paper --inprocess --seeds 2 --out x --duration 2"
     assert shorten("sitl tune --controller fxteso-asmc --seeds 20 --budget 200 --out runs/tune  # gains") == \
-        "sitl tune --controller fxteso-asmc --seeds 2 --budget 4 --out runs/tune --duration 2  # gains"
+        "sitl tune --controller fxteso-asmc --seeds 2 --budget 5 --out runs/tune --duration 2  # gains"
     assert shorten("sitl sweep --grid g.toml --seeds 20 --out e") == "sitl sweep --grid g.toml --seeds 2 --out e --duration 2"
     assert shorten(".venv/bin/sitl up                    # terminal 1") == \
         ".venv/bin/sitl up --speed-factor 4                    # terminal 1"

@@ -19,6 +19,7 @@ from typing import Iterable, Sequence
 from autopilot.mavlink.missions import item_from_message, item_message
 from autopilot.vehicle.mission import MavCmd, MissionItem, MissionResult, MissionState, validate_mission
 from gcs_tools.planfiles import Plan, PlanError, read_plan_file, write_plan_file
+from gcs_tools.signing import add_signing_argument, setup_signing, signing_key
 
 DEFAULT_CONNECT = "udpin:0.0.0.0:14550"
 GCS_SYSTEM_ID, GCS_COMPONENT_ID = 255, 190  # as QGroundControl
@@ -32,9 +33,13 @@ class VehicleError(RuntimeError):
 
 
 class Link:
-    """A pymavlink connection to one vehicle that keeps sending our HEARTBEAT at 1 Hz while it waits."""
+    """A pymavlink connection to one vehicle that keeps sending our HEARTBEAT at 1 Hz while it waits, signed
+    with ``signing_key`` when one is given (:mod:`gcs_tools.signing`).
 
-    def __init__(self, connect: str, wait_s: float, system_id: int | None = None):
+    The HEARTBEAT's type is MAV_TYPE_ONBOARD_CONTROLLER, not GCS: a ``sitl`` command comes and goes, and the
+    vehicle's datalink failsafe watches only ground stations (type GCS), as PX4's does (docs/security.md)."""
+
+    def __init__(self, connect: str, wait_s: float, system_id: int | None = None, signing_key: bytes | None = None):
         os.environ.setdefault("MAVLINK20", "1")  # the autopilot speaks MAVLink 2 only
         from pymavlink import mavutil
 
@@ -45,28 +50,38 @@ class Link:
                                                    source_component=GCS_COMPONENT_ID, dialect="common")
         except (OSError, ValueError) as exc:
             raise VehicleError(f"cannot open {connect}: {exc}") from None
+        setup_signing(self.conn, signing_key)
         self.mav = self.conn.mav
         self._next_heartbeat = 0.0
         self._address = None  # the target's address, when several vehicles send to one listening port
-        self.target = self._wait_vehicle(wait_s, system_id)
+        self.target = self._wait_vehicle(wait_s, system_id, signing_key is not None)
 
     def _heartbeat(self) -> None:
         now = time.monotonic()
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + 1.0
             ml = self.mavutil.mavlink
-            self.mav.heartbeat_send(ml.MAV_TYPE_GCS, ml.MAV_AUTOPILOT_INVALID, 0, 0, ml.MAV_STATE_ACTIVE)
+            self.mav.heartbeat_send(ml.MAV_TYPE_ONBOARD_CONTROLLER, ml.MAV_AUTOPILOT_INVALID, 0, 0,
+                                    ml.MAV_STATE_ACTIVE)
 
-    def _wait_vehicle(self, wait_s: float, system_id: int | None) -> tuple[int, int]:
+    def _wait_vehicle(self, wait_s: float, system_id: int | None, signing: bool) -> tuple[int, int]:
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
             msg = self.recv("HEARTBEAT", min(0.5, deadline - time.monotonic()))
             if msg is not None and msg.get_srcComponent() == 1 and msg.type != self.mavutil.mavlink.MAV_TYPE_GCS \
                     and (system_id is None or msg.get_srcSystem() == system_id):
+                signed = bool(msg.get_msgbuf()[2] & 1) if msg.get_msgbuf()[0] == 0xFD else False
+                if signed and not signing:  # it would refuse every command we send
+                    raise VehicleError("the vehicle signs its MAVLink (a signing key is set): give the key file "
+                                       "with --signing-key FILE or SITL_SIGNING_KEY=FILE")
+                if signed and not msg.get_signed():
+                    raise VehicleError("the vehicle's signatures do not match the --signing-key / SITL_SIGNING_KEY "
+                                       "key: a different key")
                 self._pin()
                 return msg.get_srcSystem(), 1
+        hint = "" if signing else "; a vehicle with a signing key ignores a tool without it: --signing-key FILE"
         raise VehicleError(f"no vehicle heard on {self.connect} within {wait_s:g} s "
-                           f"(is the autopilot running and sending there?)")
+                           f"(is the autopilot running and sending there?{hint})")
 
     def _pin(self) -> None:
         """Remember where the target's last datagram came from. A listening (``udpin``) connection answers
@@ -314,7 +329,7 @@ def run(args) -> int:
     try:
         if args.mission_command in ("upload", "run"):
             read_plan_file(args.file)  # a bad file fails before any waiting for a vehicle
-        link = Link(args.connect, args.timeout, args.sysid)
+        link = Link(args.connect, args.timeout, args.sysid, signing_key(args))
         return COMMANDS[args.mission_command](args, link)
     except PlanError as exc:
         print(f"sitl mission: error: {exc}", file=sys.stderr)
@@ -339,6 +354,7 @@ def link_arguments() -> argparse.ArgumentParser:
     common.add_argument("--vehicle", "--sysid", dest="sysid", type=int, default=None, metavar="SYSID",
                         help="the vehicle's MAVLink system id (sitl up --vehicles N: 1..N; default: the first "
                              "heard)")
+    add_signing_argument(common)
     return common
 
 

@@ -15,6 +15,7 @@ import time
 from autopilot.vehicle.commander import FORCE_MAGIC
 from autopilot.vehicle.modes import SELECTABLE_MODES, decode_custom_mode, mode_from_name
 from gcs_tools.mission_cmd import Link, VehicleError, _command, link_arguments
+from gcs_tools.signing import signing_key
 
 COMMON = """\
 --connect as in `sitl mission`: by default udpin:0.0.0.0:14550 listens where the autopilot sends its
@@ -170,7 +171,7 @@ def run(args) -> int:
               file=sys.stderr)
         return 2
     try:
-        link = Link(args.connect, args.timeout, args.sysid)
+        link = Link(args.connect, args.timeout, args.sysid, signing_key(args))
     except VehicleError as exc:
         print(f"sitl {name}: error: {exc}", file=sys.stderr)
         return 1

@@ -10,7 +10,7 @@ Substitution rules (the only differences from the README's text):
 
 1. durations: every `--duration S` becomes `--duration min(S, 2)`; a `sitl fly`, `sitl sweep` or `sitl tune`
    line without one gets `--duration 2`; `--seeds K` becomes `--seeds 2`, `--budget N` becomes `--budget
-   min(N, 5)` (the fewest `sitl tune` takes).
+   min(N, 5)`.
 2. `sitl up` gets `--speed-factor 4` (the ground-station block flies a takeoff, RTL and a mission).
 3. commands that run until Ctrl-C (`sitl up`, `sitl monitor` without `--once`) and lines ending in `&` run in
    the background: the next line starts once they printed their first line (at most 20 s; 2 s for `sitl
@@ -44,7 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 VENV = Path(sys.prefix) if (Path(sys.prefix) / "bin" / "sitl").exists() else None  # the venv running the tests
 MAX_DURATION_S = 2.0
 SEEDS = 2
-BUDGET = 5  # sitl tune refuses fewer (--budget: must be >= 5)
+BUDGET = 5
 SPEED_FACTOR = 4
 FIRST_LINE_S = 20.0
 COMMAND_TIMEOUT_S = 240.0

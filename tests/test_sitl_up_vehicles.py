@@ -132,9 +132,9 @@ def altitude(row: str) -> float:
 def test_the_banner_gives_each_vehicle_px4s_instance_ports(fleet):
     _, _, _, _, banner = fleet
     assert "2 vehicles" in banner
-    assert re.search(r"vehicle 1: sysid 1, plant 127\.0\.0\.1:4560, GCS link listening on 0\.0\.0\.0:18570, "
+    assert re.search(r"vehicle 1: sysid 1, plant 127\.0\.0\.1:4560, GCS link listening on 127\.0\.0\.1:18570, "
                      r"sending to 127\.0\.0\.1:14550, 127\.0\.0\.1:14540", banner), banner
-    assert re.search(r"vehicle 2: sysid 2, plant 127\.0\.0\.1:4561, GCS link listening on 0\.0\.0\.0:18571, "
+    assert re.search(r"vehicle 2: sysid 2, plant 127\.0\.0\.1:4561, GCS link listening on 127\.0\.0\.1:18571, "
                      r"sending to 127\.0\.0\.1:14550, 127\.0\.0\.1:14541", banner), banner
 
 

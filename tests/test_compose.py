@@ -459,7 +459,8 @@ def take_off(gcs: GroundStation, altitude_m: float = 5.0, within_s: float = 60.0
     nan = math.nan
     assert gcs.command(ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, nan, nan, nan, altitude_m) == ml.MAV_RESULT_ACCEPTED
     reached = gcs.wait("GLOBAL_POSITION_INT", lambda m: m.relative_alt * 1e-3 > altitude_m - 0.3, within_s)
-    assert reached is not None, f"not at {altitude_m:g} m within {within_s:g} s (at {gcs.altitude_m():.1f} m)"
+    assert reached is not None, f"not at {altitude_m:g} m within {within_s:g} s (at {gcs.altitude_m():.1f} m; " \
+        f"the vehicle said {gcs.said()[-5:]})"
 
 
 def wait_disarmed(gcs: GroundStation, within_s: float) -> None:

@@ -28,10 +28,10 @@ DESCRIPTIONS = {
            "(sensors, GPS, battery, mode) and says why it refuses; --force skips them (param2 = 21196).",
     "disarm": "Disarm the vehicle (MAV_CMD_COMPONENT_ARM_DISARM, param1 = 0). Refused in the air unless --force: "
               "then the motors stop where it is.",
-    "takeoff": "Take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF, param7 = ALT, as MAVSDK sends it to a "
-               "MAV_AUTOPILOT_GENERIC vehicle; default: the vehicle's MIS_TAKEOFF_ALT), arming first when "
-               "disarmed as QGroundControl's takeoff action does. --wait: until the climb is done and the "
-               "vehicle holds.",
+    "takeoff": "Take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF as COMMAND_INT in "
+               "MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, z = ALT; default: the vehicle's MIS_TAKEOFF_ALT, a COMMAND_LONG "
+               "with all params NaN as MAVSDK sends it to PX4), arming first when disarmed. --wait: until the "
+               "climb is done and the vehicle holds.",
     "land": "Land where the vehicle is (MAV_CMD_NAV_LAND). --wait: until it has landed and disarmed.",
     "rtl": "Return to launch: climb to the return altitude, fly home, land (MAV_CMD_NAV_RETURN_TO_LAUNCH). "
            "--wait: until it has landed and disarmed.",
@@ -60,10 +60,11 @@ def _reasons(link: Link, seconds: float = 0.3) -> list[str]:
     return out
 
 
-def send(link: Link, what: str, command: int, *params: float) -> None:
-    """Send ``command``; VehicleError (with the vehicle's reason) unless it is ACCEPTED."""
+def send(link: Link, what: str, command: int, *params: float, frame: int | None = None) -> None:
+    """Send ``command`` (COMMAND_INT in ``frame`` if given); VehicleError (with the vehicle's reason) unless it is
+    ACCEPTED."""
     ml = link.mavutil.mavlink
-    result = _command(link, command, *params)
+    result = _command(link, command, *params, frame=frame)
     if result != ml.MAV_RESULT_ACCEPTED:
         reasons = _reasons(link)
         why = f": {'; '.join(reasons)}" if reasons else ""
@@ -126,9 +127,11 @@ def cmd_takeoff(args, link: Link) -> int:
     ml = link.mavutil.mavlink
     if not is_armed(link):
         send(link, "arm", ml.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-    alt = NAN if args.altitude is None else args.altitude
-    send(link, "takeoff" if args.altitude is None else f"takeoff to {args.altitude:g} m",
-         ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN, alt)
+    if args.altitude is None:
+        send(link, "takeoff", ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN, NAN)
+    else:  # above home whatever the vehicle reads a COMMAND_LONG's param7 as (PX4: AMSL)
+        send(link, f"takeoff to {args.altitude:g} m", ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN,
+             args.altitude, frame=ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
     if args.wait:
         wait_takeoff(link, args.max_time)
     return 0

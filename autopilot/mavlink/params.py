@@ -224,7 +224,7 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
                         ("TEL_HZ_ALTITUDE", "altitude_hz"), ("TEL_HZ_HOME", "home_position_hz"),
                         ("TEL_HZ_EXT_STATE", "extended_sys_state_hz"), ("TEL_HZ_BATTERY", "battery_status_hz"),
                         ("TEL_HZ_SYS_TIME", "system_time_hz"), ("TEL_HZ_WIND_COV", "wind_cov_hz"),
-                        ("TEL_HZ_MIS_CUR", "mission_current_hz"))],
+                        ("TEL_HZ_MIS_CUR", "mission_current_hz"), ("TEL_HZ_HR_IMU", "highres_imu_hz"))],
 ])
 
 #: Config fields (dotted path, or a whole section) refused while armed unless COM_PARAM_ARMED is 1: what the

@@ -460,7 +460,7 @@ class GroundStationLink:
         self.config = config
         self.vehicle = vehicle
         self._clock = clock
-        self.link = GcsLink(config.gcs, tlog=tlog, log=log, clock=clock)
+        self.link = GcsLink(config.gcs, tlog=tlog, log=log, clock=clock, system_id=config.gcs.system_id)
         send, mav = self.link.send, self.link.mav
         self.store = store if store is not None else ParamStore(config)
         self.store.on_change = self._on_param_change
@@ -478,7 +478,7 @@ class GroundStationLink:
         # interface: MAVSDK sends a GENERIC vehicle the takeoff altitude above home
         register_vehicle_commands(self.commands, vehicle, self.missions,
                                   px4=getattr(config.gcs, "profile", "generic") == "px4")
-        self.setpoints = SetpointService(vehicle)  # offboard setpoints, MANUAL_CONTROL, DO_ORBIT
+        self.setpoints = SetpointService(vehicle, config.gcs.system_id)  # offboard setpoints, MANUAL_CONTROL, DO_ORBIT
         self.setpoints.register_commands(self.commands)
         self.router = router
         for service in (self, self.params, self.missions, self.commands, self.telemetry, self.setpoints):

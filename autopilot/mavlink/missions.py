@@ -193,7 +193,7 @@ class MissionService:
             self.executor.rally = RallyPlan()
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
-        if not addressed_to_us(msg):
+        if not addressed_to_us(msg, self.mav.srcSystem):
             return
         self._now_s = now_s
         kind = msg.get_type()

@@ -458,10 +458,14 @@ def take_off(gcs: GroundStation, altitude_m: float = 5.0, within_s: float = 60.0
     assert gcs.command(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == ml.MAV_RESULT_ACCEPTED
     nan = math.nan
     # COMMAND_INT in GLOBAL_RELATIVE_ALT_INT: above home in either profile (a COMMAND_LONG's param7 is AMSL for PX4)
-    t = time.monotonic()
-    gcs.send(lambda mav: mav.command_int_send(1, 1, ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, ml.MAV_CMD_NAV_TAKEOFF, 0, 0,
-                                              0.0, 0.0, 0.0, nan, 2**31 - 1, 2**31 - 1, altitude_m))
-    ack = gcs.wait("COMMAND_ACK", lambda m: m.command == ml.MAV_CMD_NAV_TAKEOFF, timeout_s=1.5, after=t)
+    for attempt in range(3):  # as a ground station does: a lost command or ACK is sent again
+        t = time.monotonic()
+        gcs.send(lambda mav: mav.command_int_send(gcs.system_id, 1, ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                                  ml.MAV_CMD_NAV_TAKEOFF, 0, 0, 0.0, 0.0, 0.0, nan, 2**31 - 1,
+                                                  2**31 - 1, altitude_m))
+        ack = gcs.wait("COMMAND_ACK", lambda m: m.command == ml.MAV_CMD_NAV_TAKEOFF, timeout_s=1.5, after=t)
+        if ack is not None:
+            break
     assert ack is not None and ack.result == ml.MAV_RESULT_ACCEPTED
     reached = gcs.wait("GLOBAL_POSITION_INT", lambda m: m.relative_alt * 1e-3 > altitude_m - 0.3, within_s)
     assert reached is not None, f"not at {altitude_m:g} m within {within_s:g} s (at {gcs.altitude_m():.1f} m; " \

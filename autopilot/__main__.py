@@ -2,7 +2,7 @@
 
     autopilot [--config FILE] [--plant HOST:PORT] [--bind HOST:PORT] [--scenario {none,paper}]
               [--controller NAME] [--log-dir DIR] [--seed N]
-              [--gcs-port N] [--gcs-output HOST:PORT ...] [--params FILE] [--no-gcs]
+              [--gcs-port N] [--gcs-output HOST:PORT ...] [--gcs-profile {px4,generic}] [--params FILE] [--no-gcs]
               [--zenoh-connect ENDPOINT] [--zenoh-listen ENDPOINT] [--zenoh-config FILE] [--zenoh-vehicle ID]
               [--no-zenoh] [--rt-priority N]
 
@@ -26,7 +26,7 @@ import argparse  # noqa: E402
 import signal
 import sys
 
-from autopilot.config import CONTROLLER_NAMES, ConfigError, load_config
+from autopilot.config import CONTROLLER_NAMES, GCS_PROFILES, ConfigError, load_config
 from sitl_common.mavlink_wire import parse_host_port
 from sitl_common.tickloop import rt_priority_arg, set_fifo_priority
 from autopilot.telemetry.zenoh_bridge import add_cli_arguments as add_zenoh_arguments
@@ -50,6 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--gcs-port", type=int, metavar="N", help="GCS link port to listen on (default 18570; 0 = any)")
     g.add_argument("--gcs-output", metavar="HOST:PORT", action="append", default=None,
                    help="send telemetry here (repeatable; default 127.0.0.1:14550 and 127.0.0.1:14540)")
+    g.add_argument("--gcs-profile", choices=GCS_PROFILES,
+                   help="px4 (default): PX4's MAVLink interface, emulated (HEARTBEAT autopilot PX4, PX4's modes and "
+                        "parameters; docs/px4-interface.md); generic: MAV_AUTOPILOT_GENERIC, as before")
     g.add_argument("--params", metavar="FILE", help="parameter file, saved on PARAM_SET and loaded at start "
                                                     "(default: none, values live only in this run)")
     g.add_argument("--no-gcs", action="store_true", help="no GCS link")
@@ -86,6 +89,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict:
     put("gcs", "listen_port", args.gcs_port)
     put("gcs", "outputs", args.gcs_output)
     put("gcs", "param_file", args.params)
+    put("gcs", "profile", args.gcs_profile)
     if args.no_gcs:
         put("gcs", "enabled", False)
     tree.update(zenoh_overrides(args))

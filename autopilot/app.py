@@ -48,9 +48,9 @@ class AutopilotApp:
         os.set_blocking(self._wake_w, False)
         self.store = None
         if config.gcs.enabled:  # saved parameters apply on top of defaults < TOML < environment < flags
-            from autopilot.mavlink.params import ParamStore
+            from autopilot.mavlink.params import ParamStore, param_table
 
-            self.store = ParamStore(config, config.gcs.param_file or None)
+            self.store = ParamStore(config, config.gcs.param_file or None, table=param_table(config.gcs.profile))
             for warning in self.store.warnings:
                 log(f"warning: parameters: {warning}")
             config = self.store.config

@@ -370,11 +370,16 @@ class GcsRates:
               self.heartbeat_hz)
 
 
+#: ``gcs.profile`` values: the interface the GCS link presents (autopilot.mavlink.profile).
+GCS_PROFILES = ("px4", "generic")
+
+
 @dataclass(frozen=True)
 class GcsParams:
     """Ground-station link (autopilot/mavlink/gcs.py): one UDP socket, PX4 SITL's ports by default."""
 
     enabled: bool = True
+    profile: str = "px4"  # px4: PX4's MAVLink interface emulated (docs/px4-interface.md); generic: today's
     listen_host: str = "0.0.0.0"
     listen_port: int = 18570  # PX4 SITL's GCS-link port; 0 = any free port; in use: any free port, warned
     outputs: tuple[str, ...] = ("127.0.0.1:14550", "127.0.0.1:14540")  # QGroundControl, MAVSDK/APIs
@@ -385,6 +390,7 @@ class GcsParams:
     rates: GcsRates = field(default_factory=GcsRates)
 
     def validate(self) -> None:
+        check(self.profile in GCS_PROFILES, "profile", f"must be one of {', '.join(GCS_PROFILES)}", self.profile)
         check(0 <= self.listen_port < 65536, "listen_port", "must be a UDP port (0 = any free port)",
               self.listen_port)
         for i, out in enumerate(self.outputs):

@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from autopilot.config import AutopilotConfig
+from autopilot.config import GCS_PROFILES, AutopilotConfig
 from gcs_tools.configs import autopilot_config, flags, plant_config
 from gcs_tools.launch import (AUTOPILOT_READY, PLANT_READY, FlightError, process_error, spawn_logged, terminate,
                               toml_dumps, wait_ready)
@@ -53,7 +53,7 @@ def resolve(args) -> tuple[PlantConfig, AutopilotConfig]:
     autopilot = autopilot_config(args.autopilot_config, defaults={"gcs": {"param_file": "autopilot_params.json"}},
                                  overrides=flags(**{"controller.name": args.controller,
                                                     "gcs.listen_port": args.gcs_port, "gcs.outputs": args.gcs_output,
-                                                    "gcs.param_file": args.params}))
+                                                    "gcs.param_file": args.params, "gcs.profile": args.gcs_profile}))
     return plant, autopilot
 
 
@@ -69,7 +69,7 @@ def autopilot_args(args, autopilot: AutopilotConfig, seed: int, plant_port: int,
     gcs = autopilot.gcs
     out = ["-m", "autopilot", "--plant", f"127.0.0.1:{plant_port}", "--scenario", "none", "--seed", str(seed),
            "--controller", autopilot.controller.name, "--gcs-port", str(gcs.listen_port), "--params", gcs.param_file,
-           "--log-dir", str(log_dir)]
+           "--gcs-profile", gcs.profile, "--log-dir", str(log_dir)]
     for o in args.gcs_output or ():
         out += ["--gcs-output", o]
     for endpoint in args.zenoh_connect or ():
@@ -169,6 +169,8 @@ def register(sub) -> None:
                    help="autopilot GCS link port (default 18570, PX4's)")
     p.add_argument("--gcs-output", metavar="HOST:PORT", action="append",
                    help="telemetry destinations (repeatable; default 127.0.0.1:14550 and 127.0.0.1:14540)")
+    p.add_argument("--gcs-profile", choices=GCS_PROFILES, default=None,
+                   help="the interface ground stations see: px4 (default; PX4's, emulated) or generic")
     p.add_argument("--controller", default=None, metavar="NAME",
                    help="controller (default: the autopilot configuration's controller.name, fxteso-asmc)")
     p.add_argument("--params", metavar="FILE", default=None,

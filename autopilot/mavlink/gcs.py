@@ -27,8 +27,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.config import AutopilotConfig, GcsParams
 from autopilot.mavlink.commands import CommandRequest, CommandService
+from autopilot.mavlink.ftp import FtpRefusal
 from autopilot.mavlink.missions import MissionService
-from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore
+from autopilot.mavlink.mode_service import ModeService
+from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore, param_table
+from autopilot.mavlink.profile import profile as gcs_profile
+from autopilot.mavlink.standard_modes import AVAILABLE_MODES_ID
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
 from autopilot.mavlink.setpoints import SetpointService
 from autopilot.mavlink.telemetry import TelemetryService
@@ -239,7 +243,6 @@ def register_vehicle_commands(commands: CommandService, vehicle: VehicleFn, miss
         M.MAV_CMD_NAV_TAKEOFF: takeoff,
         M.MAV_CMD_NAV_LAND: lambda c, req: c.land(),
         M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, req: c.return_to_launch(),
-        M.MAV_CMD_DO_SET_MODE: lambda c, req: c.set_mode(req.param(1), req.param(2), req.param(3)),
         M.MAV_CMD_MISSION_START: mission_start,
         M.MAV_CMD_DO_REPOSITION: reposition,
         M.MAV_CMD_DO_CHANGE_SPEED: lambda c, req: c.change_speed(req.param(2), req.param(1)),
@@ -268,9 +271,10 @@ class GroundStationLink:
         self.config = config
         self.vehicle = vehicle
         self._clock = clock
+        self.profile = gcs_profile(config.gcs.profile)
         self.link = GcsLink(config.gcs, tlog=tlog, log=log, clock=clock)
         send, mav = self.link.send, self.link.mav
-        self.store = store if store is not None else ParamStore(config)
+        self.store = store if store is not None else ParamStore(config, table=param_table(config.gcs.profile))
         self.store.on_change = self._on_param_change
         self.params = ParamService(send, mav, self.store)
         self.missions = MissionService(send, mav, mission, set_current=self._on_set_current,
@@ -278,13 +282,19 @@ class GroundStationLink:
         self.commands = CommandService(send, mav)
         self._status = status
         self.telemetry = TelemetryService(send, mav, config.gcs.rates, self.snapshot,
-                                          mission_current=self.missions.current_message, status=self._sys_status)
+                                          mission_current=self.missions.current_message, status=self._sys_status,
+                                        profile=self.profile)
         self.telemetry.register_commands(self.commands, clock)
         register_vehicle_commands(self.commands, vehicle, self.missions)
+        self.modes = ModeService(send, mav, vehicle)  # SET_MODE, DO_SET_MODE, the standard-modes protocol
+        self.modes.register_commands(self.commands)
+        self.telemetry.requestable[AVAILABLE_MODES_ID] = self.modes.request_available_modes
+        self.ftp = FtpRefusal(send, mav)
         self.setpoints = SetpointService(vehicle)  # offboard setpoints, MANUAL_CONTROL, DO_ORBIT
         self.setpoints.register_commands(self.commands)
         self.router = router
-        for service in (self, self.params, self.missions, self.commands, self.telemetry, self.setpoints):
+        for service in (self, self.params, self.missions, self.commands, self.telemetry, self.setpoints, self.modes,
+                        self.ftp):
             router.add(service)
         self._snap_key: tuple | None = None
         self._snap: VehicleSnapshot | None = None

@@ -42,8 +42,12 @@ assert len(CHANNEL_TAGS) == len(CHANNELS)
 class ParamSpec:
     """One parameter: ``path`` is the dotted config field, ``index`` the element of a tuple field.
 
-    INT32 parameters map integer and bool fields, and string fields through ``choices`` (the value is
-    the index). ``live=False`` marks a value the app applies at the next start, not to the running loop.
+    INT32 parameters map integer and bool fields, string fields through ``choices`` (the value is the
+    index), and float fields marked ``whole`` (whole values only: PX4's INT32 seconds, e.g. COM_DL_LOSS_T).
+    ``wire_values`` maps an integer field to a numbering of another flight stack's (``(field, wire)``
+    pairs; a field value without a pair is sent as itself). ``const`` makes a read-only parameter with no
+    config field (``path`` empty): PX4 parameters ground stations check (SYS_AUTOSTART …); a PARAM_SET of
+    another value is refused. ``live=False`` marks a value the app applies at the next start.
     """
 
     id: str
@@ -56,6 +60,9 @@ class ParamSpec:
     choices: tuple[str, ...] = ()
     live: bool = True
     scale: float = 1.0  # wire value = field value * scale (e.g. rad -> deg for PX4-named params)
+    wire_values: tuple[tuple[int, int], ...] = ()
+    const: float | int | None = None
+    whole: bool = False
 
 
 def _real(pid: str, path: str, lo: float, hi: float, desc: str, index: int | None = None, live: bool = True,
@@ -217,6 +224,35 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
                         ("TEL_HZ_MIS_CUR", "mission_current_hz"))],
 ])
 
+
+def _px4_table() -> tuple[ParamSpec, ...]:
+    """PARAM_TABLE as the px4 profile serves it (docs/px4-interface.md §4.3): PX4's types and numbering where
+    ours differ, then every parameter of ``px4_params.PX4_PARAMS`` the table lacks, as a read-only constant
+    holding the value that passes the client's check (a feature that gives one behaviour adds it to
+    PARAM_TABLE on a config field, and the constant gives way)."""
+    from autopilot.mavlink import px4_params as px4
+
+    changes = {
+        "COM_DL_LOSS_T": {"type": INT32, "whole": True, "description": "GCS heartbeat loss timeout [s], whole seconds"},
+        "COM_LOW_BAT_ACT": {"wire_values": tuple(sorted(px4.BATTERY_ACTION_TO_PX4.items())),
+                            "description": "Battery critical action: 0 warn, 2 land, 3 return (PX4's numbers)"},
+    }
+    table = [dataclasses.replace(s, **changes.get(s.id, {})) for s in PARAM_TABLE]
+    have = {s.id for s in table}
+    table += [ParamSpec(p.id, "", p.type, p.default, p.default, f"PX4 compatibility, read-only ({p.reads})",
+                        const=int(p.default) if p.type == INT32 else float(p.default))
+              for p in px4.PX4_PARAMS if p.id not in have and p.config_path is None]
+    return tuple(table)
+
+
+#: The px4 profile's parameters (see :func:`_px4_table`).
+PX4_PARAM_TABLE: tuple[ParamSpec, ...] = _px4_table()
+
+
+def param_table(profile: str) -> tuple[ParamSpec, ...]:
+    """The parameters a ``gcs.profile`` serves: px4 → :data:`PX4_PARAM_TABLE`, generic → :data:`PARAM_TABLE`."""
+    return PX4_PARAM_TABLE if profile == "px4" else PARAM_TABLE
+
 #: Config fields (dotted path, or a whole section) that are deliberately not parameters -> why.
 NOT_PARAMETERS: dict[str, str] = {
     "hil": "plant link of the process (addresses, ports, lockstep): fixed when the process starts",
@@ -229,6 +265,7 @@ NOT_PARAMETERS: dict[str, str] = {
     "zenoh.config_file": "Zenoh configuration file",
     "zenoh.queue_size": "Zenoh publish queue, allocated when the bridge starts",
     "gcs.enabled": "GCS link set-up, fixed when the process starts",
+    "gcs.profile": "the interface the GCS link presents (px4 or generic), fixed when the process starts",
     "gcs.listen_host": "GCS link address, fixed when the process starts",
     "gcs.listen_port": "GCS link port, fixed when the process starts",
     "gcs.outputs": "GCS link destinations, fixed when the process starts",
@@ -297,6 +334,10 @@ def check_table(table: Iterable[ParamSpec], config: Any) -> None:
         if not (0 < len(s.id) <= 16) or not s.id.isascii() or s.id in seen:
             raise ValueError(f"parameter {s.id!r}: id must be unique ASCII of 1-16 characters")
         seen.add(s.id)
+        if s.const is not None:
+            if s.path or s.type != (INT32 if isinstance(s.const, int) else REAL32):
+                raise ValueError(f"parameter {s.id}: a constant has no config field and its own type")
+            continue
         try:
             value = _field(config, s.path)
         except AttributeError:
@@ -306,7 +347,8 @@ def check_table(table: Iterable[ParamSpec], config: Any) -> None:
                 raise ValueError(f"parameter {s.id}: {s.path}[{s.index}] does not exist")
             value = value[s.index]
         kind = INT32 if isinstance(value, (bool, int, str)) else REAL32
-        if s.type != kind or (isinstance(value, str) and value not in s.choices):
+        if (s.type != kind and not (s.whole and s.type == INT32 and s.scale == 1.0)) \
+                or (isinstance(value, str) and value not in s.choices):
             raise ValueError(f"parameter {s.id}: type does not match {s.path} ({value!r})")
 
 
@@ -350,12 +392,16 @@ class ParamStore:
     def value(self, index: int) -> float | int:
         """Current value of parameter ``index`` as the wire sees it (int for INT32, float for REAL32)."""
         s = self.specs[index]
+        if s.const is not None:
+            return s.const
         v = _field(self.config, s.path)
         if s.index is not None:
             v = v[s.index]
         if s.choices:
             return s.choices.index(v)
-        return int(v) if s.type == INT32 else float(v) * s.scale
+        if s.wire_values:
+            return dict(s.wire_values).get(int(v), int(v))
+        return int(round(v)) if s.type == INT32 else float(v) * s.scale
 
     def get(self, param_id: str) -> float | int:
         index = self.index_of(param_id)
@@ -369,6 +415,8 @@ class ParamStore:
         if index is None:
             return SetResult(False, f"{param_id}: unknown parameter")
         spec = self.specs[index]
+        if spec.const is not None:
+            return SetResult(value == spec.const, "" if value == spec.const else f"{spec.id}: read-only")
         try:
             new_config = self._with(self.config, {spec.id: value})
         except ConfigError as exc:
@@ -402,10 +450,21 @@ class ParamStore:
             raise ConfigError(f"{spec.id}: must be in [{spec.min:g}, {spec.max:g}] (got {value!r})")
         if spec.choices:
             return spec.choices[int(value)]
+        if spec.const is not None:
+            if value != spec.const:
+                raise ConfigError(f"{spec.id}: read-only ({spec.const!r})")
+            return spec.const
+        if spec.wire_values:
+            by_wire = {w: f for f, w in spec.wire_values}
+            if int(value) not in by_wire:
+                raise ConfigError(f"{spec.id}: must be one of {sorted(by_wire)} (got {value!r})")
+            return by_wire[int(value)]
         current = _field(self.config, spec.path)
         current = current[spec.index] if spec.index is not None else current
         if isinstance(current, bool):
             return bool(value)
+        if isinstance(current, float):  # (an INT32 parameter on a float field: whole values, checked above)
+            return float(value) / spec.scale
         return int(value) if spec.type == INT32 else float(value) / spec.scale
 
     def _with(self, config: AutopilotConfig, values: dict[str, float | int]) -> AutopilotConfig:
@@ -417,6 +476,9 @@ class ParamStore:
         groups: dict[str, list[tuple[ParamSpec, Any]]] = {}
         for pid, value in values.items():
             spec = self.specs[self._index[pid]]
+            if spec.const is not None:
+                self._field_value(spec, value)  # (nothing to change; a different value is refused)
+                continue
             groups.setdefault(spec.path.rpartition(".")[0], []).append((spec, self._field_value(spec, value)))
         for parent, changes in groups.items():
             config = _replaced(config, parent, changes)
@@ -613,5 +675,6 @@ class ParamService:
                 self._jobs[peer] = self._jobs.pop(peer)
 
 
-__all__ = ["ParamSpec", "PARAM_TABLE", "NOT_PARAMETERS", "ParamStore", "ParamService", "SetResult",
+__all__ = ["ParamSpec", "PARAM_TABLE", "PX4_PARAM_TABLE", "param_table", "NOT_PARAMETERS", "ParamStore", "ParamService",
+           "SetResult",
            "encode_value", "decode_value", "uncovered_fields", "check_table", "REAL32", "INT32", "CHANNEL_TAGS"]

@@ -25,14 +25,19 @@ SendFn = Callable[[mavlink2.MAVLink_message, "Peer | None"], None]
 SYSTEM_ID = 1  #: the autopilot's sysid
 COMPONENT_ID = 1  #: the autopilot's compid (MAVSDK and QGC treat only compid 1 as the autopilot)
 
-#: AUTOPILOT_VERSION.capabilities for what these services implement. Parameters use the bytewise
-#: encoding (INT32 bits carried in the float field), as PX4 and MAVSDK's non-ArduPilot path expect.
-#: No MISSION_FENCE / MISSION_RALLY: QGroundControl then does not ask for fence or rally plans.
+#: AUTOPILOT_VERSION.capabilities: the one place that says what these services implement (both profiles);
+#: a feature adds its bit here when it lands. Parameters use the bytewise encoding (INT32 bits carried in the
+#: float field), as PX4 and MAVSDK's non-ArduPilot path expect; offboard setpoints (SetpointService) take
+#: SET_POSITION_TARGET_LOCAL_NED, _GLOBAL_INT and SET_ATTITUDE_TARGET. No MISSION_FENCE / MISSION_RALLY yet:
+#: QGroundControl then does not ask for fence or rally plans. No FTP: every FILE_TRANSFER_PROTOCOL is NAKed.
 PROTOCOL_CAPABILITIES = (mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 
 

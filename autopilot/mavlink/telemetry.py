@@ -27,9 +27,10 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.config import GcsRates
 from autopilot.guidance.geo import ned_to_geodetic
 from autopilot.mavlink.commands import CommandOutcome, CommandRequest, CommandService
+from autopilot.mavlink.profile import PROFILES, GcsProfile
 from autopilot.mavlink.service import PROTOCOL_CAPABILITIES, SYSTEM_ID, Peer, SendFn
 from autopilot.telemetry.schema import quaternion_wxyz
-from autopilot.vehicle.modes import FlightMode, base_mode
+from autopilot.vehicle.modes import FlightMode
 from autopilot.vehicle.vehicle import GpsFix, VehicleSnapshot
 from sitl_common.mavlink_wire import RawMessage
 
@@ -154,12 +155,13 @@ def time_boot_ms(snap: VehicleSnapshot) -> int:
     return int(snap.t_s * 1000.0) & 0xFFFFFFFF
 
 
-def heartbeat(mav, snap: VehicleSnapshot | None):
-    """HEARTBEAT: MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC; base_mode armed + custom-mode flags; PX4 custom_mode."""
+def heartbeat(mav, snap: VehicleSnapshot | None, profile: GcsProfile = PROFILES["px4"]):
+    """HEARTBEAT: MAV_TYPE_QUADROTOR, the profile's autopilot and base_mode flags, PX4 custom_mode."""
     if snap is None:
-        return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, base_mode(False),
-                                    FlightMode.HOLD.custom_mode, M.MAV_STATE_BOOT)
-    return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, base_mode(snap.armed),
+        return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, profile.autopilot,
+                                    profile.base_mode(False, FlightMode.HOLD), FlightMode.HOLD.custom_mode,
+                                    M.MAV_STATE_BOOT)
+    return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, profile.autopilot, profile.base_mode(snap.armed, snap.mode),
                                 snap.mode.custom_mode, snap.system_status)
 
 
@@ -317,24 +319,14 @@ def statustext(mav, severity: int, text: str):
     return mav.statustext_encode(int(severity), text.encode("utf-8", "replace")[:50], 0, 0)
 
 
-def flight_sw_version() -> int:
-    """AUTOPILOT_VERSION.flight_sw_version: the package version as major.minor.patch, FIRMWARE_VERSION_TYPE_OFFICIAL."""
-    try:
-        from importlib.metadata import version
-
-        parts = [int(p) for p in version("fxt-sitl").split(".")[:3] if p.isdigit()]
-    except Exception:
-        parts = []
-    major, minor, patch = (parts + [0, 0, 0])[:3]
-    return (major & 0xFF) << 24 | (minor & 0xFF) << 16 | (patch & 0xFF) << 8 | M.FIRMWARE_VERSION_TYPE_OFFICIAL
-
-
-def autopilot_version(mav, system_id: int = SYSTEM_ID):
-    """AUTOPILOT_VERSION: capabilities MISSION_FLOAT/INT, PARAM_FLOAT, COMMAND_INT, PARAM_ENCODE_BYTEWISE,
-    MAVLINK2 (service.PROTOCOL_CAPABILITIES)."""
+def autopilot_version(mav, system_id: int = SYSTEM_ID, profile: GcsProfile = PROFILES["px4"]):
+    """AUTOPILOT_VERSION: capabilities = service.PROTOCOL_CAPABILITIES (what is implemented); versions per profile
+    (px4: flight_sw_version 1.15.0, the PX4 interface emulated; the project's own in middleware_sw_version and
+    flight_custom_version)."""
     zeros8 = [0] * 8
-    return mav.autopilot_version_encode(PROTOCOL_CAPABILITIES, flight_sw_version(), 0, 0, 0, zeros8, zeros8, zeros8,
-                                        0, 0, system_id, [0] * 18)
+    return mav.autopilot_version_encode(PROTOCOL_CAPABILITIES, profile.flight_sw_version(),
+                                        profile.middleware_sw_version(), 0, 0, profile.flight_custom_version(),
+                                        zeros8, zeros8, 0, 0, system_id, [0] * 18)
 
 
 def protocol_version() -> RawMessage:
@@ -359,8 +351,10 @@ class TelemetryService:
 
     def __init__(self, send: SendFn, mav, rates: GcsRates, snapshot: SnapshotFn, *,
                  mission_current: Callable[[], Any] | None = None, status: Callable[[], dict] | None = None,
-                 unix_time_us: Callable[[], int] = lambda: time.time_ns() // 1000):
+                 unix_time_us: Callable[[], int] = lambda: time.time_ns() // 1000,
+                 profile: GcsProfile = PROFILES["px4"]):
         self._send = send
+        self.profile = profile
         self.mav = mav
         self.scheduler = StreamScheduler(rates)
         self.snapshot = snapshot
@@ -369,6 +363,8 @@ class TelemetryService:
         self.unix_time_us = unix_time_us
         self._last_state: tuple | None = None
         self._last_landed: int | None = None
+        #: REQUEST_MESSAGE answers other services give: {msgid: fn(request, peer | None) -> result}
+        self.requestable: dict[int, Callable[[CommandRequest, "Peer | None"], Any]] = {}
         self.counters = {"sent": 0, "timesync": 0, "events": 0, "requested": 0}
 
     # -- the service interface ----------------------------------------------------------------------
@@ -412,9 +408,9 @@ class TelemetryService:
         """The message ``name`` now, or None if it cannot be built yet (no vehicle state, no home, …)."""
         mav = self.mav
         if name == "HEARTBEAT":
-            return heartbeat(mav, snap)
+            return heartbeat(mav, snap, self.profile)
         if name == "AUTOPILOT_VERSION":
-            return autopilot_version(mav)
+            return autopilot_version(mav, profile=self.profile)
         if name == "PROTOCOL_VERSION":
             return protocol_version()
         if name == "MISSION_CURRENT":
@@ -464,6 +460,8 @@ class TelemetryService:
         if not (math.isfinite(msgid) and msgid == int(msgid)):
             return M.MAV_RESULT_DENIED
         msgid = int(msgid)
+        if msgid in self.requestable:
+            return self.requestable[msgid](req, None if req.param(7) == 2 else req.peer)
         name = {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "AUTOPILOT_VERSION",
                 PROTOCOL_VERSION_ID: "PROTOCOL_VERSION"}.get(msgid) or getattr(STREAM_BY_ID.get(msgid), "name", None)
         if name is None:

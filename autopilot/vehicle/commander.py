@@ -24,7 +24,7 @@ from autopilot.vehicle.failsafe import FailsafeAction, FailsafeMonitor
 from autopilot.vehicle.hover_thrust import MAX_SPEED_MPS, HoverThrustEstimator
 from autopilot.vehicle.landed import LandedDetector
 from autopilot.vehicle.mission import MissionExecutor, MissionState, whole_number
-from autopilot.vehicle.modes import FlightMode, mode_from_px4
+from autopilot.vehicle.modes import FlightMode, Px4MainMode, Px4PosctlSubMode, mode_from_px4
 from autopilot.vehicle.navigator import (DISARM, DescendMode, HoldMode, LandMode, MissionMode, Navigator,
                                          NavigatorMode, OffboardMode, OrbitMode, PositionMode, ReferenceSource,
                                          ReturnMode, SetpointStream, StreamedOffboardMode, TakeoffMode)
@@ -45,6 +45,7 @@ FORCE_MAGIC = 21196
 # hot-path aliases (an Enum member looked up on its class costs more than a module global)
 _OFF, _IDLE, _CLOSED_LOOP, _OPEN_LOOP = Output.OFF, Output.IDLE, Output.CLOSED_LOOP, Output.OPEN_LOOP
 _DESCEND, _OFFBOARD, _POSCTL = FlightMode.DESCEND, FlightMode.OFFBOARD, FlightMode.POSCTL
+_POSCTL_SLOW = Px4PosctlSubMode.SLOW
 #: Stream-loss failsafe actions (FailsafeParams numbering, as NAV_DLL_ACT): the mode each leads to.
 _STREAM_LOSS_MODES = {1: FlightMode.HOLD, 2: FlightMode.RETURN, 3: FlightMode.LAND}
 _STREAM_LOSS_VERBS = {0: "", 1: ", holding", 2: ", returning", 3: ", landing"}
@@ -430,14 +431,21 @@ class Commander:
         return ACCEPTED
 
     def set_mode(self, base_mode: int, custom_main_mode: int, custom_sub_mode: int = 0) -> int:
-        """DO_SET_MODE as MAVSDK sends it: param1 base mode with CUSTOM_MODE_ENABLED, param2/3 PX4 main/sub."""
+        """DO_SET_MODE (and SET_MODE) with PX4's acceptance rules (docs/px4-interface.md §3.2): param1 must have
+        CUSTOM_MODE_ENABLED (its other bits, SAFETY_ARMED included, are ignored: never arms or disarms), param2/3
+        the PX4 main/sub mode. Main 3 with any sub but 2 (POSCTL_SLOW) is Position (a 3/1 too: Orbit is DO_ORBIT's),
+        main 4 sub 0 is Mission; a mode not offered here → TEMPORARILY_REJECTED, the mode unchanged."""
         base, main, sub = whole_number(base_mode), whole_number(custom_main_mode), whole_number(custom_sub_mode)
         if base is None or main is None or sub is None or not base & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return DENIED
         mode = mode_from_px4(main, sub)
+        if mode is None and main == Px4MainMode.POSCTL and sub != _POSCTL_SLOW:
+            mode = _POSCTL
+        elif mode is None and main == Px4MainMode.AUTO and sub == 0:
+            mode = FlightMode.MISSION
         if mode is None:
             self.nav.announce(WARNING, f"Mode {main}.{sub} not supported")
-            return DENIED
+            return TEMPORARILY_REJECTED
         return self.request_mode(mode)
 
     def takeoff(self, alt_m: float | None = None, amsl: bool = False) -> int:

@@ -46,6 +46,7 @@ class Px4PosctlSubMode(enum.IntEnum):
 
     POSCTL = 0
     ORBIT = 1
+    SLOW = 2  # POSCTL_SLOW (PX4 >= 1.15): not offered here
 
 
 class FlightMode(enum.Enum):
@@ -132,11 +133,20 @@ def mode_from_name(name: str) -> FlightMode | None:
     return _ALIASES.get(key)
 
 
-def base_mode(armed: bool) -> int:
-    """HEARTBEAT.base_mode as PX4 fills it for its AUTO modes."""
-    flags = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
-             | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED)
-    return flags | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+_CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+_AUTO_FLAGS = mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED \
+    | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+_POSCTL_FLAGS = mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED \
+    | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+
+
+def base_mode(armed: bool, mode: FlightMode | None = None) -> int:
+    """HEARTBEAT.base_mode: CUSTOM_MODE_ENABLED, SAFETY_ARMED when armed, and the mode's flags as PX4 sets them
+    (``get_mavlink_navigation_mode``): Position and Orbit MANUAL_INPUT|STABILIZE|GUIDED, every AUTO mode and
+    Offboard AUTO|STABILIZE|GUIDED. ``mode`` None: the AUTO flags whatever the mode (the generic profile).
+    HIL_ENABLED is never set (QGC would drop its Sensors page, MAVSDK copy it into every DO_SET_MODE)."""
+    flags = _POSCTL_FLAGS if mode is FlightMode.POSCTL or mode is FlightMode.ORBIT else _AUTO_FLAGS
+    return _CUSTOM | flags | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
 
 
 __all__ = ["Px4MainMode", "Px4AutoSubMode", "Px4PosctlSubMode", "FlightMode", "SELECTABLE_MODES", "encode_custom_mode",

@@ -186,7 +186,7 @@ def test_every_stream_arrives_with_sane_content(sim, gcs):
     assert "MISSION_CURRENT" in got
     assert len(got["ATTITUDE"]) > 3 * len(got["GPS_RAW_INT"])  # rates differ as configured
     hb = got["HEARTBEAT"][-1]
-    assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC)
+    assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4)  # the px4 profile (default)
     assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1
     assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     assert decode_custom_mode(hb.custom_mode) == (4, 3)  # PX4 AUTO.LOITER: Hold
@@ -285,7 +285,8 @@ def test_set_message_interval_and_request_message(sim, gcs):
     need = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
             | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
     assert ver.capabilities == PROTOCOL_CAPABILITIES and ver.capabilities & need == need
-    assert ver.flight_sw_version >> 8 == 0x000100  # 0.1.0
+    assert ver.flight_sw_version >> 8 == 0x010F00  # the PX4 interface emulated: 1.15.0
+    assert ver.middleware_sw_version >> 8 == 0x000100  # the project's own: 0.1.0
     assert command(gcs, M.MAV_CMD_REQUEST_MESSAGE, 12345).result == M.MAV_RESULT_DENIED
     assert command(gcs, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE).result == 0
     assert gcs.expect("EXTENDED_SYS_STATE", 1.0) is not None

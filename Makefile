@@ -6,6 +6,9 @@ STAMP   := $(VENV)/.installed
 # MAVSDK-Python's published examples need the gRPC mavsdk<4 (tests/test_mavsdk_examples.py); the other MAVSDK
 # tests use the native mavsdk 4.x of the test extras: 3.x goes beside it, on the examples' PYTHONPATH only
 MAVSDK_EXAMPLES := 3.15.3
+# MAVProxy for tests/test_px4_interface.py, headless: beside the venv like mavsdk3, without its GUI/map
+# dependencies (opencv, matplotlib, vtk: never loaded without --map/--console); it uses the venv's pymavlink
+MAVPROXY := 1.8.75
 
 .PHONY: fly test bench clean sysdeps images
 
@@ -20,6 +23,12 @@ $(MAVSDK3): $(STAMP)
 	rm -rf $(VENV)/mavsdk3
 	$(BIN)/pip install --quiet --target $(VENV)/mavsdk3 'mavsdk==$(MAVSDK_EXAMPLES)'
 	touch $(MAVSDK3)
+
+MAVPROXY_STAMP := $(VENV)/mavproxy/.installed-$(MAVPROXY)
+$(MAVPROXY_STAMP): $(STAMP)
+	rm -rf $(VENV)/mavproxy
+	$(BIN)/pip install --quiet --no-deps --target $(VENV)/mavproxy 'MAVProxy==$(MAVPROXY)' pyserial defusedxml
+	touch $(MAVPROXY_STAMP)
 
 fly: $(STAMP)  ## the main job: the paper's 60 s flight, in-process, with its metrics table and plots
 	$(BIN)/sitl fly paper --inprocess --out runs/paper
@@ -38,7 +47,7 @@ sysdeps:
 images: $(STAMP) sysdeps  ## the Docker images without a registry: Debian base + wheels from the host (docs/docker.md)
 	PIP="$(BIN)/python -m pip" sh docker/build-images.sh
 
-test: $(STAMP) $(MAVSDK3) sysdeps  ## the test suite
+test: $(STAMP) $(MAVSDK3) $(MAVPROXY_STAMP) sysdeps  ## the test suite
 	$(BIN)/python -m pytest -q
 
 AGAINST ?= HEAD~1

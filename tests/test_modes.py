@@ -79,6 +79,32 @@ def test_set_mode_as_mavsdk_sends_it():
     assert cmd.set_mode(float("nan"), 4.0, 5.0) == DENIED
 
 
+def test_base_mode_flags_per_mode_as_px4_sets_them():
+    custom, armed = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    auto = mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED \
+        | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+    manual = mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED \
+        | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+    for mode in FlightMode:
+        flags = manual if mode in (FlightMode.POSCTL, FlightMode.ORBIT) else auto  # Offboard and AUTO: auto
+        assert base_mode(False, mode) == custom | flags, mode
+        assert base_mode(True, mode) == custom | flags | armed, mode
+        assert not base_mode(True, mode) & mavlink.MAV_MODE_FLAG_HIL_ENABLED
+    assert base_mode(True) == custom | auto | armed  # no mode: the generic profile's flags
+
+
+def test_do_set_mode_follows_px4s_acceptance_rules():
+    cmd = _commander_on_ground()
+    assert cmd.set_mode(1.0, 1.0, 0.0) == TEMPORARILY_REJECTED and cmd.mode is FlightMode.HOLD  # MANUAL
+    assert cmd.set_mode(1.0, 4.0, 9.0) == TEMPORARILY_REJECTED and cmd.mode is FlightMode.HOLD  # PRECLAND
+    assert cmd.set_mode(1.0, 3.0, 2.0) == TEMPORARILY_REJECTED  # POSCTL_SLOW: not offered
+    assert cmd.set_mode(1.0, 3.0, 1.0) == TEMPORARILY_REJECTED  # 3/1 is Position (needs sticks), never Orbit
+    assert cmd.set_mode(1.0, 4.0, 0.0) == DENIED  # 4/0 is Mission: none uploaded
+    assert cmd.set_mode(1.0, 4.0, 1.0) == TEMPORARILY_REJECTED  # READY
+    cmd.set_streams_alive(offboard=False, sticks=True)  # MANUAL_CONTROL streaming
+    assert cmd.set_mode(1.0, 3.0, 1.0) == ACCEPTED and cmd.mode is FlightMode.POSCTL  # MAVSDK's Posctl as 3/1
+
+
 class _FakeVehicle:
     """A HEARTBEAT source on a loopback UDP socket (port 0) that acks commands and records them."""
 

@@ -228,6 +228,19 @@ def test_the_px4_parameters_qgc_checks_are_served_with_px4_types(vehicle):
     assert values["COM_RC_IN_MODE"] == 1 and values["SYS_AUTOSTART"] == 4001
 
 
+def test_mavlink_ftp_is_refused_with_a_nak(vehicle):
+    """MAVProxy asks for its parameters over FTP first: a NAK (as PX4's for a missing file) sends it to
+    PARAM_REQUEST_LIST at once instead of after 3 s of retries."""
+    gcs = vehicle["gcs"]
+    gcs.last.pop("FILE_TRANSFER_PROTOCOL", None)
+    name = b"@PARAM/param.pck"
+    request = bytes((7, 0, 0, 4, len(name), 0, 0, 0, 0, 0, 0, 0)) + name  # seq 7, OpenFileRO
+    gcs.send("file_transfer_protocol", 0, 1, 1, list(request.ljust(251, b"\0")))
+    assert gcs.wait(lambda: "FILE_TRANSFER_PROTOCOL" in gcs.last, 3.0)
+    reply = bytes(gcs.last["FILE_TRANSFER_PROTOCOL"].payload)
+    assert (reply[0] | reply[1] << 8, reply[3], reply[4], reply[5], reply[12]) == (8, 129, 1, 4, 10)  # NAK FileNotFound
+
+
 def test_standard_modes_are_listed_and_reported(vehicle):
     gcs = vehicle["gcs"]
     gcs.drain(gcs.inbox)

@@ -322,6 +322,7 @@ def test_takeoff_then_qgc_set_mode_and_do_set_mode_change_the_heartbeat(vehicle)
     got = _qgc_set_mode(gcs, FlightMode.POSCTL)
     assert got is not None, "SET_MODE Position: the HEARTBEAT never showed it"
     delay_s, hb = got
+    print(f"SET_MODE Position -> HEARTBEAT showing it: {delay_s * 1000:.0f} ms")
     assert delay_s < 1.0 and _flags(hb) == POSCTL_FLAGS and hb.base_mode & ARMED
     assert gcs.conn.flightmode == "POSCTL"
     # QGC: SET_MODE Hold (from Position: MANUAL_INPUT rides along in base_mode; only CUSTOM_MODE_ENABLED counts)
@@ -414,8 +415,11 @@ def test_mavproxy_integer_parameters_and_mode_changes(vehicle, tmp_path):
     try:
         # FTP is NAKed, so MAVProxy falls back to PARAM_REQUEST_LIST at once and gets every parameter
         t0 = time.monotonic()
+        assert mp.expect(r"Detected vehicle", 20.0), mp.close()
+        t1 = time.monotonic()
         assert mp.expect(r"Received \d+ parameters", 20.0), mp.close()
-        print(f"MAVProxy: parameters {time.monotonic() - t0:.1f} s after start")
+        print(f"MAVProxy: vehicle detected {t1 - t0:.1f} s after start, all parameters {time.monotonic() - t1:.1f} s "
+              "later")
         n = len(mp.lines)
         mp.send("param show SYS_AUTOSTART")
         assert mp.expect(r"SYS_AUTOSTART\s+4001\b", 5.0, n), mp.close()  # an integer, not 5.6e-42

@@ -225,7 +225,8 @@ def terminate(proc: subprocess.Popen | None, timeout_s: float = 10.0) -> int | N
 class TwoProcessFlight:
     """``with TwoProcessFlight(...) as flight: ...; artifacts = flight.wait()`` — plant and autopilot at once.
 
-    ``gcs``: the autopilot's ground-station link (UDP 18570 → 14550/14540); by default on for scenario
+    ``gcs``: the autopilot's ground-station link (UDP 18570 → 14550/14540), presenting ``gcs_profile`` (px4 or
+    generic; None: the configuration's, px4 by default); by default on for scenario
     ``none`` (flown from ground stations) or when ``autopilot_overrides`` has a ``gcs`` table, off for
     scripted flights (like ``zenoh``: no telemetry nobody asked for, ~50 ms less start-up).
 
@@ -244,7 +245,7 @@ class TwoProcessFlight:
                  scenario: str = "paper", ready_timeout_s: float = 20.0, python: str = sys.executable,
                  zenoh: bool = False, gcs: bool | None = None, env: Mapping[str, str] | None = None,
                  rt_priority: int = 0, paced: bool = False,
-                 hil_relay: Callable[[int], int] | None = None) -> None:
+                 hil_relay: Callable[[int], int] | None = None, gcs_profile: str | None = None) -> None:
         self.out_dir = Path(out_dir).resolve()  # the children run in out_dir: every path they get is absolute
         self.controller = controller
         self.seed = int(seed)
@@ -262,6 +263,7 @@ class TwoProcessFlight:
         self.zenoh = bool(zenoh)  # scripted flights publish no Zenoh telemetry unless asked
         self.gcs = (scenario == "none" or "gcs" in self.autopilot_overrides) if gcs is None else bool(gcs)
         self.env = env  # the processes' environment (default: this one)
+        self.gcs_profile = gcs_profile  # --gcs-profile px4|generic (None: the configuration's, px4 by default)
         self.rt_priority = int(rt_priority)  # > 0: both tick loops at SCHED_FIFO this priority (if permitted)
         self.plant: subprocess.Popen | None = None
         self.autopilot: subprocess.Popen | None = None
@@ -289,6 +291,8 @@ class TwoProcessFlight:
             args.append("--no-zenoh")
         if not self.gcs:
             args.append("--no-gcs")
+        if self.gcs_profile is not None:
+            args += ["--gcs-profile", self.gcs_profile]
         if "autopilot" in self.artifacts.config_files:
             args += ["--config", str(self.artifacts.config_files["autopilot"])]
         if self.rt_priority:

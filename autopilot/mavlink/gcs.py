@@ -32,9 +32,9 @@ from autopilot.mavlink.missions import MissionService
 from autopilot.mavlink.mode_service import ModeService
 from autopilot.mavlink.params import ParamService, ParamSpec, ParamStore, param_table
 from autopilot.mavlink.profile import profile as gcs_profile
-from autopilot.mavlink.standard_modes import AVAILABLE_MODES_ID
 from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID
 from autopilot.mavlink.setpoints import SetpointService
+from autopilot.mavlink.standard_modes import AVAILABLE_MODES_ID
 from autopilot.mavlink.telemetry import TelemetryService
 from sitl_common.mavlink_wire import (DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, parse_host_port,
                                       resolve_ipv4)
@@ -283,7 +283,7 @@ class GroundStationLink:
         self._status = status
         self.telemetry = TelemetryService(send, mav, config.gcs.rates, self.snapshot,
                                           mission_current=self.missions.current_message, status=self._sys_status,
-                                        profile=self.profile)
+                                          profile=self.profile)
         self.telemetry.register_commands(self.commands, clock)
         register_vehicle_commands(self.commands, vehicle, self.missions)
         self.modes = ModeService(send, mav, vehicle)  # SET_MODE, DO_SET_MODE, the standard-modes protocol

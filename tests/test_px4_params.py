@@ -38,6 +38,25 @@ def test_params_table_agrees_with_px4_types_except_the_known_one():
         assert spec.path == px4.BY_ID[pid].config_path, f"{pid}: mapped to another config field"
 
 
+def test_the_px4_profile_table_is_px4s_and_passes_qgc_checks():
+    from autopilot.mavlink.params import PX4_PARAM_TABLE, ParamStore
+
+    store = ParamStore(AutopilotConfig(), table=PX4_PARAM_TABLE)
+    values = {s.id: store.value(i) for i, s in enumerate(store.specs)}
+    assert px4.missing(values) == [] and px4.qgc_setup_incomplete(values) == []
+    assert px4.type_mismatches({s.id: s.type for s in PX4_PARAM_TABLE}) == {}
+    # COM_LOW_BAT_ACT in PX4's numbers (both profiles), the PX4 map of px4_params
+    spec = store.specs[store.index_of("COM_LOW_BAT_ACT")]
+    assert dict(spec.wire_values) == px4.BATTERY_ACTION_TO_PX4
+    for wire, ours in px4.BATTERY_ACTION_FROM_PX4.items():
+        assert store.set("COM_LOW_BAT_ACT", wire).accepted and store.config.failsafe.battery_action == ours
+    assert not store.set("COM_LOW_BAT_ACT", 1).accepted  # no PX4 value
+    # COM_DL_LOSS_T: whole seconds on the float field; constants refuse other values
+    assert store.set("COM_DL_LOSS_T", 20).accepted and store.config.failsafe.gcs_loss_timeout_s == 20.0
+    assert not store.set("COM_DL_LOSS_T", 2.5).accepted
+    assert not store.set("SYS_AUTOSTART", 1).accepted and store.get("SYS_AUTOSTART") == 4001
+
+
 def test_defaults_pass_qgc_setup_checks():
     assert px4.qgc_setup_incomplete(px4.defaults()) == []
 

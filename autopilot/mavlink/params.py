@@ -25,6 +25,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.config import CONTROLLER_NAMES, AutopilotConfig
 from autopilot.control.types import CHANNELS
+from autopilot.mavlink import px4_params
+from autopilot.mavlink.px4_params import BATTERY_ACTION_TO_PX4
 from autopilot.mavlink.service import Peer, SendFn, addressed_to_us
 from sitl_common.config import ConfigError, from_dict, to_dict
 
@@ -192,7 +194,11 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
           "Sensor loss: disarm after K x height/speed + 2 s"),
     _real("BAT_LOW_THR", "failsafe.battery_low", 0.0, 0.99, "Battery low: remaining fraction"),
     _real("BAT_CRIT_THR", "failsafe.battery_critical", 0.0, 0.98, "Battery critical: remaining fraction"),
-    _int("COM_LOW_BAT_ACT", "failsafe.battery_action", 0, 3, "Battery critical action: 0 warn, 1 hold, 2 return, 3 land"),
+    # PX4's numbers on the wire in both profiles (a parameter file means the same in either): 0 warn, 2 land,
+    # 3 return; our 1 (hold) has none and is sent as 1 (a write of 1 is refused)
+    ParamSpec("COM_LOW_BAT_ACT", "failsafe.battery_action", INT32, 0, 3,
+              "Battery critical action: 0 warn, 2 land, 3 return (PX4's numbers)",
+              wire_values=tuple(sorted(BATTERY_ACTION_TO_PX4.items()))),
     _real("COM_OF_LOSS_T", "failsafe.offboard_loss_timeout_s", 0.1, 60.0, "Offboard setpoint loss timeout [s]"),
     _int("OFB_LOSS_ACT", "failsafe.offboard_loss_action", 0, 3, "Offboard loss action: 0 none, 1 hold, 2 return, 3 land"),
     _real("COM_RC_LOSS_T", "failsafe.manual_loss_timeout_s", 0.1, 35.0, "Manual control loss timeout [s]"),
@@ -226,22 +232,17 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
 
 
 def _px4_table() -> tuple[ParamSpec, ...]:
-    """PARAM_TABLE as the px4 profile serves it (docs/px4-interface.md §4.3): PX4's types and numbering where
-    ours differ, then every parameter of ``px4_params.PX4_PARAMS`` the table lacks, as a read-only constant
-    holding the value that passes the client's check (a feature that gives one behaviour adds it to
+    """PARAM_TABLE as the px4 profile serves it (docs/px4-interface.md §4.3): PX4's types where ours differ
+    (COM_DL_LOSS_T INT32), then every parameter of ``px4_params.PX4_PARAMS`` the table lacks, as a read-only
+    constant holding the value that passes the client's check (a feature that gives one behaviour adds it to
     PARAM_TABLE on a config field, and the constant gives way)."""
-    from autopilot.mavlink import px4_params as px4
-
-    changes = {
-        "COM_DL_LOSS_T": {"type": INT32, "whole": True, "description": "GCS heartbeat loss timeout [s], whole seconds"},
-        "COM_LOW_BAT_ACT": {"wire_values": tuple(sorted(px4.BATTERY_ACTION_TO_PX4.items())),
-                            "description": "Battery critical action: 0 warn, 2 land, 3 return (PX4's numbers)"},
-    }
+    changes = {"COM_DL_LOSS_T": {"type": INT32, "whole": True,
+                                 "description": "GCS heartbeat loss timeout [s], whole seconds"}}
     table = [dataclasses.replace(s, **changes.get(s.id, {})) for s in PARAM_TABLE]
     have = {s.id for s in table}
     table += [ParamSpec(p.id, "", p.type, p.default, p.default, f"PX4 compatibility, read-only ({p.reads})",
                         const=int(p.default) if p.type == INT32 else float(p.default))
-              for p in px4.PX4_PARAMS if p.id not in have and p.config_path is None]
+              for p in px4_params.PX4_PARAMS if p.id not in have and p.config_path is None]
     return tuple(table)
 
 

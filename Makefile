@@ -6,9 +6,6 @@ STAMP   := $(VENV)/.installed
 # MAVSDK-Python's published examples need the gRPC mavsdk<4 (tests/test_mavsdk_examples.py); the other MAVSDK
 # tests use the native mavsdk 4.x of the test extras: 3.x goes beside it, on the examples' PYTHONPATH only
 MAVSDK_EXAMPLES := 3.15.3
-# MAVProxy for tests/test_px4_interface.py, headless: beside the venv like mavsdk3, without its GUI/map
-# dependencies (opencv, matplotlib, vtk: never loaded without --map/--console); it uses the venv's pymavlink
-MAVPROXY := 1.8.75
 
 .PHONY: fly test bench clean sysdeps images
 
@@ -24,11 +21,15 @@ $(MAVSDK3): $(STAMP)
 	$(BIN)/pip install --quiet --target $(VENV)/mavsdk3 'mavsdk==$(MAVSDK_EXAMPLES)'
 	touch $(MAVSDK3)
 
-MAVPROXY_STAMP := $(VENV)/mavproxy/.installed-$(MAVPROXY)
-$(MAVPROXY_STAMP): $(STAMP)
+# MAVProxy for tests/test_signing.py (its `signing` module) and tests/test_px4_interface.py (integer parameters,
+# modes), without its GUI dependencies (wxPython, OpenCV, VTK)
+MAVPROXY_VERSION := 1.8.75
+MAVPROXY := $(VENV)/mavproxy/.installed-$(MAVPROXY_VERSION)
+$(MAVPROXY): $(STAMP)
 	rm -rf $(VENV)/mavproxy
-	$(BIN)/pip install --quiet --no-deps --target $(VENV)/mavproxy 'MAVProxy==$(MAVPROXY)' pyserial defusedxml
-	touch $(MAVPROXY_STAMP)
+	$(BIN)/pip install --quiet --no-deps --target $(VENV)/mavproxy 'mavproxy==$(MAVPROXY_VERSION)' pyserial \
+	  defusedxml pynmeagps
+	touch $(MAVPROXY)
 
 fly: $(STAMP)  ## the main job: the paper's 60 s flight, in-process, with its metrics table and plots
 	$(BIN)/sitl fly paper --inprocess --out runs/paper
@@ -47,8 +48,11 @@ sysdeps:
 images: $(STAMP) sysdeps  ## the Docker images without a registry: Debian base + wheels from the host (docs/docker.md)
 	PIP="$(BIN)/python -m pip" sh docker/build-images.sh
 
-test: $(STAMP) $(MAVSDK3) $(MAVPROXY_STAMP) sysdeps  ## the test suite
-	$(BIN)/python -m pytest -q
+# two pytest-xdist workers, one test file each at a time, each in its own network namespace (tests/conftest.py);
+# that needs root: elsewhere the suite runs serially (its tests share fixed ports)
+TEST_WORKERS ?= $(shell [ "$$(id -u)" = 0 ] && echo 2 || echo 0)
+test: $(STAMP) $(MAVSDK3) $(MAVPROXY) sysdeps  ## the test suite
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 AGAINST ?= HEAD~1
 bench: $(STAMP)  ## benchmarks that print figures (not part of the test suite), then this tree against AGAINST

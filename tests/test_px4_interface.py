@@ -48,12 +48,12 @@ OFFBOARD_BITS = (M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_
 
 
 def mavproxy_path() -> Path:
-    """``.venv/mavproxy``: MAVProxy installed there by ``make`` (``pip install --target``, no dependencies beyond
-    pyserial and defusedxml: headless, the GUI modules are never loaded)."""
+    """``.venv/mavproxy``: MAVProxy installed there by ``make`` (``pip install --target``, without its GUI
+    dependencies: headless, the GUI modules are never loaded; tests/test_signing.py uses the same install)."""
     target = Path(sys.prefix) / "mavproxy"
     if not (target / f"mavproxy-{MAVPROXY_VERSION}.dist-info").is_dir():
         pytest.fail(f"MAVProxy {MAVPROXY_VERSION} is not in {target}: run make (or {sys.executable} -m pip install "
-                    f"--no-deps --target {target} MAVProxy=={MAVPROXY_VERSION} pyserial defusedxml)")
+                    f"--no-deps --target {target} mavproxy=={MAVPROXY_VERSION} pyserial defusedxml pynmeagps)")
     return target
 
 
@@ -424,11 +424,15 @@ def test_mavproxy_integer_parameters_and_mode_changes(vehicle, tmp_path):
         mp.send("param show SYS_AUTOSTART")
         assert mp.expect(r"SYS_AUTOSTART\s+4001\b", 5.0, n), mp.close()  # an integer, not 5.6e-42
         n = len(mp.lines)
-        mp.send("param set COM_DL_LOSS_T 20")  # PX4's INT32 seconds: MAVProxy sends INT32, bytewise
-        assert gcs.wait(lambda: _read_param(gcs, "COM_DL_LOSS_T") == (M.MAV_PARAM_TYPE_INT32, 20), 8.0)
+        # an INT32 that may change in flight (failsafe ones are refused while armed): MAVProxy sends it as INT32,
+        # bytewise, because the HEARTBEAT says PX4
+        ptype, before = _read_param(gcs, "NAV_YAW_TRACK")
+        assert ptype == M.MAV_PARAM_TYPE_INT32
+        mp.send(f"param set NAV_YAW_TRACK {1 - before}")
+        assert gcs.wait(lambda: _read_param(gcs, "NAV_YAW_TRACK") == (M.MAV_PARAM_TYPE_INT32, 1 - before), 8.0)
         n = len(mp.lines)
-        mp.send("param show COM_DL_LOSS_T")
-        assert mp.expect(r"COM_DL_LOSS_T\s+20\b", 5.0, n), mp.close()
+        mp.send("param show NAV_YAW_TRACK")
+        assert mp.expect(rf"NAV_YAW_TRACK\s+{1 - before}\b", 5.0, n), mp.close()
         # `mode LOITER` fails inside MAVProxy 1.8.75 for any PX4 vehicle (px4_map tuple passed as a float) and
         # sends nothing: the mode stays Position. `long DO_SET_MODE` is what works.
         assert gcs.mode() == FlightMode.POSCTL.custom_mode

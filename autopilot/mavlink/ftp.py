@@ -19,13 +19,14 @@ class FtpRefusal:
 
     handles = frozenset({"FILE_TRANSFER_PROTOCOL"})
 
-    def __init__(self, send: SendFn, mav):
+    def __init__(self, send: SendFn, mav, system_id: int = SYSTEM_ID):
         self._send = send
+        self.system_id = system_id
         self.mav = mav
         self.counters = {"refused": 0}
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
-        if msg.target_system not in (0, SYSTEM_ID) or msg.target_component not in (0, 1):
+        if msg.target_system not in (0, self.system_id) or msg.target_component not in (0, 1):
             return
         request = bytes(msg.payload)
         if len(request) < _HEADER:

@@ -37,8 +37,9 @@ class ModeService:
 
     handles = frozenset({"SET_MODE"})
 
-    def __init__(self, send: SendFn, mav, vehicle: Callable, *, modes=sm.PX4_MODES):
+    def __init__(self, send: SendFn, mav, vehicle: Callable, *, modes=sm.PX4_MODES, system_id: int = SYSTEM_ID):
         self._send = send
+        self.system_id = system_id
         self.mav = mav
         self.vehicle = vehicle
         self.modes = tuple(modes)
@@ -60,7 +61,7 @@ class ModeService:
         return result
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
-        if msg.get_type() != "SET_MODE" or msg.target_system not in (0, SYSTEM_ID):
+        if msg.get_type() != "SET_MODE" or msg.target_system not in (0, self.system_id):
             return
         self.counters["set_mode"] += 1
         main, sub = decode_custom_mode(msg.custom_mode)

@@ -237,7 +237,7 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
                         ("TEL_HZ_ALTITUDE", "altitude_hz"), ("TEL_HZ_HOME", "home_position_hz"),
                         ("TEL_HZ_EXT_STATE", "extended_sys_state_hz"), ("TEL_HZ_BATTERY", "battery_status_hz"),
                         ("TEL_HZ_SYS_TIME", "system_time_hz"), ("TEL_HZ_WIND_COV", "wind_cov_hz"),
-                        ("TEL_HZ_MIS_CUR", "mission_current_hz"))],
+                        ("TEL_HZ_MIS_CUR", "mission_current_hz"), ("TEL_HZ_HR_IMU", "highres_imu_hz"))],
 ])
 
 #: Config fields (dotted path, or a whole section) refused while armed unless COM_PARAM_ARMED is 1: what the
@@ -305,6 +305,8 @@ NOT_PARAMETERS: dict[str, str] = {
     "zenoh.queue_size": "Zenoh publish queue, allocated when the bridge starts",
     "gcs.enabled": "GCS link set-up, fixed when the process starts",
     "gcs.profile": "the interface the GCS link presents (px4 or generic), fixed when the process starts",
+    "gcs.system_id": "the vehicle's MAVLink identity (PX4's MAV_SYS_ID), fixed when the process starts: a flag "
+                     "(--sysid; sitl up --vehicles sets 1..N), not a saved parameter that could clone a vehicle",
     "gcs.listen_host": "GCS link address, fixed when the process starts",
     "gcs.listen_port": "GCS link port, fixed when the process starts",
     "gcs.outputs": "GCS link destinations, fixed when the process starts",
@@ -723,7 +725,7 @@ class ParamService:
                                            s.type, len(self.store), index)
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
-        if not addressed_to_us(msg):
+        if not addressed_to_us(msg, self.mav.srcSystem):
             return
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":

@@ -394,11 +394,16 @@ class GcsRates:
               self.heartbeat_hz)
 
 
+#: ``gcs.profile`` values: the interface the GCS link presents (autopilot.mavlink.profile).
+GCS_PROFILES = ("px4", "generic")
+
+
 @dataclass(frozen=True)
 class GcsParams:
     """Ground-station link (autopilot/mavlink/gcs.py): one UDP socket, PX4 SITL's ports by default."""
 
     enabled: bool = True
+    profile: str = "px4"  # px4: PX4's MAVLink interface emulated (docs/px4-interface.md); generic: today's
     system_id: int = 1  # the vehicle's MAVLink sysid on every link, MAV_SYS_ID (sitl up --vehicles N: 1..N)
     listen_host: str = "127.0.0.1"  # loopback unless configured (compose: 0.0.0.0); docs/security.md
     listen_port: int = 18570  # PX4 SITL's GCS-link port; 0 = any free port; in use: any free port, warned
@@ -413,6 +418,7 @@ class GcsParams:
     rates: GcsRates = field(default_factory=GcsRates)
 
     def validate(self) -> None:
+        check(self.profile in GCS_PROFILES, "profile", f"must be one of {', '.join(GCS_PROFILES)}", self.profile)
         check(1 <= self.system_id <= 254, "system_id", "must be in [1, 254] (0 is broadcast, 255 the GCS's)",
               self.system_id)
         check(0 <= self.listen_port < 65536, "listen_port", "must be a UDP port (0 = any free port)",

@@ -555,6 +555,7 @@ def test_host_ground_stations_hear_and_fly_the_vehicle_through_a_zenoh_restart(s
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")  # it connects where it is told
     samples: list[float] = []
     with zenoh.open(conf) as session:
         sub = session.declare_subscriber("sitl/1/position", lambda _: samples.append(time.monotonic()))

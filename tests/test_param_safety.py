@@ -300,15 +300,16 @@ def armed_flight(tmp_path_factory):
 
 def _command(g: GroundLink, command: int, *params: float):
     p = list(params) + [0.0] * (7 - len(params))
-    deadline = time.monotonic() + 10.0
+    deadline, result = time.monotonic() + 10.0, None
     while time.monotonic() < deadline:
         g.drain()
         g.send(g.mav.command_long_encode(1, 1, command, 0, *p))
         ack = g.expect("COMMAND_ACK", 1.0, where=lambda m: m.command == command)
-        if ack is not None and ack.result != M.MAV_RESULT_TEMPORARILY_REJECTED:
+        if ack is not None and ack.result not in (M.MAV_RESULT_TEMPORARILY_REJECTED, M.MAV_RESULT_DENIED):
             return ack.result
-        time.sleep(0.2)  # no sensor data yet
-    return None
+        result = None if ack is None else ack.result
+        time.sleep(0.2)  # no sensor data yet, or a pre-arm check not passed yet (at rest, a position): again
+    return result
 
 
 def test_flight_critical_parameter_writes_are_refused_over_mavlink_while_armed(armed_flight):

@@ -34,6 +34,7 @@ def test_sitl_up_serves_ground_stations_and_zenoh(tmp_path):
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")  # it connects where it is told
     seen: dict[str, dict] = {}
     mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
     try:

@@ -64,6 +64,7 @@ import json, time, zenoh
 conf = zenoh.Config()
 conf.insert_json5("mode", '"client"')
 conf.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
+conf.insert_json5("scouting/multicast/enabled", "false")  # it connects where it is told
 keys = set()
 with zenoh.open(conf) as session:
     sub = session.declare_subscriber("sitl/**", lambda s: keys.add(str(s.key_expr)))

@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     t = summary["timing"]
     stderr_log(f"stopped after {summary['link']['ticks']} ticks; compute p50 {t['compute_ms']['p50']:.3f} ms, "
                f"p99 {t['compute_ms']['p99']:.3f} ms; dropped {sum(summary['drops'].values())} bad frames; "
-               f"rejected {sum(summary['link']['rejected'].values())} samples")
+               f"rejected {sum(summary['link']['rejected'].values())} samples; crashes {summary['crashes']}")
     # Done and flushed. A launcher's SIGTERM may cross our own exit (a scenario ends as the plant does): the
     # interpreter's shutdown restores the default handler, which would end us with -15; ignored ones it keeps.
     signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -227,9 +227,18 @@ class AutopilotApp:
             "service_errors": self.hil_router.service_errors,
             "controller_errors": self.core.controller_errors,
             "motor_stops": self.core.motor_stops,
+            **self._crash_summary(),
             "timing": self.timer.summary(),
             "gc_collections": list(self.gc.collections),  # by generation, run in idle time
         }
+
+    def _crash_summary(self) -> dict:
+        """The crashes detected in the estimate, with the plant summary's keys (the first 20 listed)."""
+        crashes, fs = self.core.crashes, self.config.failsafe
+        return {"crashes": len(crashes),
+                "crash_events": [{"t_s": round(c.t_s, 3), "kind": c.kind, "value": round(c.value, 2)}
+                                 for c in crashes[:20]],
+                "crash_limits": {"tilt_deg": fs.crash_tilt_deg, "impact_mps": fs.crash_impact_speed_mps}}
 
     def close(self) -> dict:
         """Flush and close every log; return (and, with a log dir, write) the summary."""

@@ -305,6 +305,9 @@ class FailsafeParams:
     offboard_loss_action: int = 1  # COM_OBL_RC_ACT (here in NAV_DLL_ACT numbering): 0 none, 1 hold, 2 return, 3 land
     manual_loss_timeout_s: float = 0.5  # no MANUAL_CONTROL this long: sticks lost, COM_RC_LOSS_T
     manual_loss_action: int = 2  # NAV_RCL_ACT (in Position mode): 0 none, 1 hold, 2 return, 3 land
+    # crash detection in the estimate (autopilot/vehicle/failure_detector.py; as PX4's FD_FAIL_R/FD_FAIL_P):
+    crash_tilt_deg: float = 60.0  # the measured attitude this far from level, off the ground: a crash
+    crash_impact_speed_mps: float = 2.5  # stopping at the ground within 1 s of being this fast: a crash
 
     def validate(self) -> None:
         check_positive(self, "gcs_loss_timeout_s", "sensor_timeout_s", "sensor_loss_descent_mps",
@@ -313,7 +316,8 @@ class FailsafeParams:
               self.gcs_loss_action)
         check(self.battery_action in FAILSAFE_ACTIONS, "battery_action", "must be 0 warn, 1 hold, 2 return or 3 land",
               self.battery_action)
-        check_positive(self, "offboard_loss_timeout_s", "manual_loss_timeout_s")
+        check_positive(self, "offboard_loss_timeout_s", "manual_loss_timeout_s", "crash_impact_speed_mps")
+        check(0.0 < self.crash_tilt_deg <= 180.0, "crash_tilt_deg", "must be within (0, 180]", self.crash_tilt_deg)
         for name in ("offboard_loss_action", "manual_loss_action"):
             check(getattr(self, name) in FAILSAFE_ACTIONS, name, "must be 0 none, 1 hold, 2 return or 3 land",
                   getattr(self, name))

@@ -81,6 +81,7 @@ class VehicleCore:
         self.resets = 0
         self.blind_ticks = 0
         self.vehicle_errors = 0
+        self._earlier_crashes: list = []  # the crashes of the vehicles before a physics reset
         self.done = False  # the scenario has flown its last tick
         self._period_s = 1.0 / config.controller.rate_hz
         self._last_act = Actuation(_MOTORS_OFF, False)
@@ -95,6 +96,12 @@ class VehicleCore:
         if self.scenario is not None:
             vehicle.commander.start_scenario(self.scenario)
         return vehicle
+
+    @property
+    def crashes(self) -> list:
+        """Every crash the vehicle detected in its estimate (:class:`autopilot.vehicle.failure_detector.Crash`),
+        across physics resets, in order."""
+        return self._earlier_crashes + self.vehicle.failure_detector.crashes
 
     @property
     def controller_errors(self) -> int:
@@ -153,6 +160,7 @@ class VehicleCore:
         """The plant restarted its flight: a new vehicle (disarmed, fresh commander and estimate; the mission and
         a scripted scenario start over), as ArduPilot's physics reset."""
         self.resets += 1
+        self._earlier_crashes += self.vehicle.failure_detector.crashes
         self.vehicle = self._new_vehicle()
         self._last_act = Actuation(_MOTORS_OFF, False)
         self._was_armed = False

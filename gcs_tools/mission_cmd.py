@@ -17,6 +17,7 @@ import time
 from typing import Iterable, Sequence
 
 from autopilot.mavlink.missions import item_from_message, item_message
+from autopilot.vehicle.failure_detector import CRASH_PREFIX
 from autopilot.vehicle.mission import MavCmd, MissionItem, MissionResult, MissionState, validate_mission
 from gcs_tools.planfiles import Plan, PlanError, read_plan_file, write_plan_file
 
@@ -47,6 +48,7 @@ class Link:
             raise VehicleError(f"cannot open {connect}: {exc}") from None
         self.mav = self.conn.mav
         self._next_heartbeat = 0.0
+        self.crashes: list[str] = []  # STATUSTEXT "Crash: …" heard from the vehicle
         self.target = self._wait_vehicle(wait_s, system_id)
 
     def _heartbeat(self) -> None:
@@ -70,22 +72,42 @@ class Link:
         self.conn.mav.send(msg)
 
     def recv(self, types: str | Sequence[str], timeout_s: float, where=None):
-        """The next message of ``types`` from the vehicle (matching ``where``), or None after ``timeout_s``."""
+        """The next message of ``types`` from the vehicle (matching ``where``), or None after ``timeout_s``.
+        Whatever is asked for, the vehicle's crash reports (STATUSTEXT ``Crash: …``) are kept in :attr:`crashes`."""
         deadline = time.monotonic() + timeout_s
         target = getattr(self, "target", None)
+        wanted = [types] if isinstance(types, str) else list(types)
+        asked = wanted + ([] if "STATUSTEXT" in wanted else ["STATUSTEXT"])
         while True:
             self._heartbeat()
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            msg = self.conn.recv_match(type=[types] if isinstance(types, str) else list(types), blocking=True,
-                                       timeout=min(left, 0.5))
+            msg = self.conn.recv_match(type=asked, blocking=True, timeout=min(left, 0.5))
             if msg is None:
                 continue
             if target is not None and msg.get_srcSystem() != target[0]:
                 continue
+            if msg.get_type() == "STATUSTEXT" and str(msg.text).startswith(CRASH_PREFIX):
+                self.crashes.append(str(msg.text))
+            if msg.get_type() not in wanted:
+                continue
             if where is None or where(msg):
                 return msg
+
+    def check_crashes(self) -> None:
+        """VehicleError if the vehicle has reported a crash since the link opened."""
+        if self.crashes:
+            raise VehicleError(f"the vehicle crashed ({'; '.join(dict.fromkeys(self.crashes))})")
+
+    def settle(self, max_time_s: float = 3.0) -> None:
+        """Until the vehicle's estimate is at rest (LOCAL_POSITION_NED speed below 0.5 m/s) or ``max_time_s``:
+        a vehicle disarmed in the air still falls, and its crash report comes when it hits the ground."""
+        deadline = time.monotonic() + max_time_s
+        while (left := deadline - time.monotonic()) > 0:
+            msg = self.recv("LOCAL_POSITION_NED", left)
+            if msg is not None and math.sqrt(msg.vx ** 2 + msg.vy ** 2 + msg.vz ** 2) < 0.5:
+                return
 
     def close(self) -> None:
         self.conn.close()
@@ -290,6 +312,9 @@ def cmd_run(args, link: Link) -> int:
     print(f"mission {args.file}: {len(reached)}/{total} items reached in {elapsed:.1f} s, "
           f"max altitude {max_alt_m:.1f} m above home, {len(events)} status messages, "
           f"{'landed and disarmed' if was_armed and not armed else 'still armed'}")
+    if was_armed and not armed:
+        link.settle()
+    link.check_crashes()
     return 0 if was_armed and not armed else 1
 
 

@@ -4,8 +4,9 @@ Read by ``sitl up`` when it stops and by ``sitl report`` on any two-process fold
 
 - ``plant_summary.json`` / ``autopilot_summary.json`` (written by each process as it stops): ticks,
   simulated time, deadline misses, restarts, controller errors, motor stops;
-- ``plant.csv``: time in the air (``truth_on_ground``), time armed, and each touchdown with its vertical
-  speed — one faster than :data:`CRASH_SPEED_MPS` counts as a crash;
+- the crashes each process detected (``crashes``, ``crash_events``: the plant on its truth, the autopilot on its
+  estimate; docs/hil-contract.md §Crashes, docs/reliability.md);
+- ``plant.csv``: time in the air (``truth_on_ground``), time armed, and each touchdown with its vertical speed;
 - ``gcs.tlog`` (the ground-station link, both directions): the vehicle's STATUSTEXT messages; those that begin
   with ``Failsafe:`` are the failsafes it took (docs/commander.md).
 """
@@ -13,6 +14,7 @@ Read by ``sitl up`` when it stops and by ``sitl report`` on any two-process fold
 from __future__ import annotations
 
 import json
+import math
 import struct
 from pathlib import Path
 
@@ -20,8 +22,6 @@ import numpy as np
 
 from gcs_tools.flightlogs import read_csv
 
-#: A touchdown faster than this (m/s, down) is a crash, not a landing (PX4 lands at 0.7 m/s; 2 m/s bends gear).
-CRASH_SPEED_MPS = 2.0
 STATUSTEXT_ID = 253
 _TLOG_HEADER = 8  # big-endian µs UNIX time before each frame
 
@@ -74,7 +74,10 @@ def session_summary(log_dir: str | Path, control_rate_hz: float = 100.0) -> dict
     out: dict = {"log_dir": str(log_dir), "sim_time_s": plant.get("sim_time_s"), "ticks": plant.get("ticks"),
                  "deadline_misses": plant.get("deadline_misses"), "restarts": plant.get("restarts"),
                  "controller_errors": autopilot.get("controller_errors"),
-                 "motor_stops": autopilot.get("motor_stops")}
+                 "motor_stops": autopilot.get("motor_stops"),
+                 "plant_crashes": plant.get("crashes"), "autopilot_crashes": autopilot.get("crashes"),
+                 "crash_events": {"plant": plant.get("crash_events") or [],
+                                  "autopilot": autopilot.get("crash_events") or []}}
     csv = log_dir / "plant.csv"
     if csv.exists():
         cols = read_csv(csv)
@@ -83,8 +86,7 @@ def session_summary(log_dir: str | Path, control_rate_hz: float = 100.0) -> dict
         downs = touchdowns(t_s, cols["truth_on_ground"], cols["truth_vd_mps"])
         out.update(airborne_s=float(np.sum(cols["truth_on_ground"] < 0.5) * dt),
                    armed_s=float(np.sum(cols["armed"] > 0.5) * dt), touchdowns=len(downs),
-                   hardest_touchdown_mps=max((v for _, v in downs), default=None),
-                   crashes=sum(v > CRASH_SPEED_MPS for _, v in downs))
+                   hardest_touchdown_mps=max((v for _, v in downs), default=None))
     texts = statustexts(log_dir / "gcs.tlog")
     out["failsafes"] = [t for t in texts if t.startswith("Failsafe")]
     out["statustexts"] = len(texts)
@@ -100,11 +102,22 @@ def format_session_summary(s: dict) -> list[str]:
              f"{num('airborne_s', '{:.1f}')} s, armed {num('armed_s', '{:.1f}')} s; deadline misses "
              f"{num('deadline_misses')}, plant restarts {num('restarts')}"]
     hard = "" if s.get("hardest_touchdown_mps") is None else f" (hardest {s['hardest_touchdown_mps']:.2f} m/s)"
-    lines.append(f"touchdowns {num('touchdowns')}{hard}, crashes (touchdown > {CRASH_SPEED_MPS:g} m/s) "
-                 f"{num('crashes')}; controller errors {num('controller_errors')}, motor stops {num('motor_stops')}")
+    lines.append(f"touchdowns {num('touchdowns')}{hard}; controller errors {num('controller_errors')}, motor stops "
+                 f"{num('motor_stops')}")
+    events = s.get("crash_events") or {}
+
+    def first(who: str) -> str:  # the first crash that process saw
+        e = (events.get(who) or [None])[0]
+        if not isinstance(e, dict):
+            return ""
+        unit = "deg" if e.get("kind") == "tilt" else "m/s"
+        return f" (first: {e.get('kind')} {e.get('value', math.nan):.1f} {unit} at {e.get('t_s', math.nan):.1f} s)"
+
+    lines.append(f"crashes: plant {num('plant_crashes')}{first('plant')}, autopilot {num('autopilot_crashes')}"
+                 f"{first('autopilot')}")
     fs = s.get("failsafes") or []
     lines.append(f"failsafes {len(fs)}" + (": " + "; ".join(fs) if fs else ""))
     return lines
 
 
-__all__ = ["session_summary", "format_session_summary", "statustexts", "touchdowns", "CRASH_SPEED_MPS"]
+__all__ = ["session_summary", "format_session_summary", "statustexts", "touchdowns"]

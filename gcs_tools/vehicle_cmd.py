@@ -19,7 +19,8 @@ from gcs_tools.mission_cmd import DEFAULT_CONNECT, Link, VehicleError, _command
 COMMON = """\
 --connect as in `sitl mission`: by default udpin:0.0.0.0:14550 listens where the autopilot sends its
 QGroundControl stream (or udpout:127.0.0.1:18570 to speak first). Exit status: 0 accepted (and done, with
---wait); 1 no vehicle heard, refused, or not done within --max-time; 2 bad arguments."""
+--wait); 1 no vehicle heard, refused, not done within --max-time, or the vehicle reported a crash (STATUSTEXT
+"Crash: ...") while waiting; 2 bad arguments."""
 
 DESCRIPTIONS = {
     "arm": "Arm the vehicle (MAV_CMD_COMPONENT_ARM_DISARM, param1 = 1). The vehicle runs its pre-arm checks "
@@ -70,7 +71,9 @@ def send(link: Link, what: str, command: int, *params: float) -> None:
 
 
 def heartbeat(link: Link, timeout_s: float = 3.0):
+    """The vehicle's next HEARTBEAT; VehicleError if it stopped sending them or has reported a crash."""
     msg = link.recv("HEARTBEAT", timeout_s, where=lambda m: m.get_srcComponent() == 1)
+    link.check_crashes()
     if msg is None:
         raise VehicleError("the vehicle stopped sending HEARTBEAT")
     return msg
@@ -84,6 +87,8 @@ def wait_disarmed(link: Link, max_time_s: float) -> None:
     deadline = time.monotonic() + max_time_s
     while time.monotonic() < deadline:
         if not is_armed(link):
+            link.settle()  # disarmed in the air, it is still falling: its crash report comes at the ground
+            link.check_crashes()
             print("landed and disarmed")
             return
     raise VehicleError(f"still armed after {max_time_s:g} s")

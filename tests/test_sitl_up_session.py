@@ -49,7 +49,10 @@ def test_a_session_with_a_failsafe_and_a_crash_is_summarised_on_stop(tmp_path):
     airborne = float(re.search(r"in the air ([\d.]+) s", rest).group(1))
     assert 1.0 < airborne < 28.0, rest
     assert re.search(r"deadline misses \d+", rest)
-    assert "crashes (touchdown > 2 m/s) 1" in rest, rest
+    # the fall: an impact in the plant's truth and in the autopilot's measurement (above the 2.5 m/s limit)
+    m = re.search(r"crashes: plant (\d+) \(first: impact ([\d.]+) m/s at [\d.]+ s\), autopilot (\d+) "
+                  r"\(first: impact ([\d.]+) m/s", rest)
+    assert m and m.group(1) == m.group(3) == "1" and float(m.group(2)) > 2.5 and float(m.group(4)) > 2.5, rest
     assert re.search(r"failsafes [1-9]: Failsafe: GCS link lost", rest), rest
     for name in ("plant.csv", "autopilot.csv", "gcs.tlog", "plant_summary.json", "autopilot_summary.json"):
         assert (logs / name).is_file(), name

@@ -203,6 +203,9 @@ def attitude_quaternion(mav, snap: VehicleSnapshot):
 
 
 def local_position_ned(mav, snap: VehicleSnapshot):
+    """LOCAL_POSITION_NED from the estimate; none while it is invalid (the plant gone: no frozen position)."""
+    if not snap.estimate_valid:
+        return None
     x, y, z = (float(v) for v in snap.position_ned_m)
     vx, vy, vz = (float(v) for v in snap.velocity_ned_mps)
     return mav.local_position_ned_encode(time_boot_ms(snap), x, y, z, vx, vy, vz)
@@ -229,18 +232,21 @@ def global_position_int(mav, snap: VehicleSnapshot):
 
 
 def gps_raw_int(mav, snap: VehicleSnapshot):
-    """GPS_RAW_INT: the plant's GPS solution as received (HIL_GPS), or NO_GPS before the first one."""
+    """GPS_RAW_INT: the plant's GPS solution as received (HIL_GPS), NO_GPS before the first one, NO_FIX (no
+    satellites) once the last is older than GPS_STALE_S (the plant gone: no frozen fix)."""
     g: GpsFix | None = snap.gps
     t_us = int(snap.t_s * 1e6)
     if g is None:
         return mav.gps_raw_int_encode(t_us, M.GPS_FIX_TYPE_NO_GPS, 0, 0, 0, UINT16_MAX, UINT16_MAX, UINT16_MAX,
                                       UINT16_MAX, 255)
+    fresh = snap.t_s - g.t_s < GPS_STALE_S
     return mav.gps_raw_int_encode(
-        int(g.t_s * 1e6), g.fix_type, int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)),
+        int(g.t_s * 1e6), g.fix_type if fresh else M.GPS_FIX_TYPE_NO_FIX, int(round(g.lat_deg * 1e7)),
+        int(round(g.lon_deg * 1e7)),
         int(round(g.alt_amsl_m * 1000.0)), _int_or(g.eph_m, 100.0, UINT16_MAX, 0, UINT16_MAX - 1),
         _int_or(g.epv_m, 100.0, UINT16_MAX, 0, UINT16_MAX - 1),
         _int_or(g.ground_speed_mps, 100.0, UINT16_MAX, 0, UINT16_MAX - 1),
-        _int_or(g.course_deg, 100.0, UINT16_MAX, 0, 35999), min(g.satellites, 254))
+        _int_or(g.course_deg, 100.0, UINT16_MAX, 0, 35999), min(g.satellites, 254) if fresh else 0)
 
 
 def vfr_hud(mav, snap: VehicleSnapshot):

@@ -40,6 +40,7 @@ from autopilot.guidance.geo import EARTH_RADIUS_M, GeoOrigin
 from autopilot.mathutil import all_finite
 from autopilot.vehicle.battery import Battery, BatteryState
 from autopilot.vehicle.commander import Commander
+from autopilot.vehicle.failure_detector import FailureDetector
 from autopilot.vehicle.mission import MissionExecutor
 from autopilot.vehicle.modes import FlightMode
 from autopilot.vehicle.types import CommanderInputs, MissionProgress, Output, Setpoint, StatusEvent, VehicleEstimate
@@ -189,6 +190,7 @@ class Vehicle:
         self.allocator = Allocator(config.vehicle)
         self.origin_estimator = OriginEstimator()
         self.wind = WindEstimator(config.vehicle)
+        self.failure_detector = FailureDetector(config.failsafe.crash_tilt_deg, config.failsafe.crash_impact_speed_mps)
         self.period_s = 1.0 / config.controller.rate_hz
         self.ticks = 0
         self.controller_errors = 0
@@ -281,6 +283,11 @@ class Vehicle:
         self._motors = motors
         self._setpoint = sp
         self._wind_dt += dt
+        if meas is not None:
+            roll, pitch, _ = meas.euler_rad
+            crash = self.failure_detector.update(t, meas.position_ned_m, roll, pitch)
+            if crash is not None:
+                self._events.append(StatusEvent(mavlink.MAV_SEVERITY_CRITICAL, self.failure_detector.text(crash)))
         if sp.events:
             self._events = (self._events + sp.events)[-MAX_QUEUED_EVENTS:]
         mission = self.commander.mission

@@ -63,33 +63,58 @@ def sitl(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=timeout_s)
 
 
+_barrier_ids = iter(range(1, 1 << 62))
+
+
+def sync(g: GroundLink, timeout_s: float = 1.0, retries: int = 10) -> None:
+    """Read up to the vehicle's answer to a TIMESYNC of our own: what it sent before (a late answer to an earlier
+    exchange, e.g. a second MISSION_ACK for a COUNT we resent) is gone, and what follows answers what we send
+    next — the vehicle answers one ground station's datagrams in order, on loopback they arrive in order."""
+    for _ in range(retries):  # the request or its answer may be dropped by a full socket buffer: ask again
+        ts1 = next(_barrier_ids)
+        g.send(g.mav.timesync_encode(0, ts1))
+        if g.expect("TIMESYNC", timeout_s, where=lambda m: m.ts1 == ts1 and m.tc1 != 0) is not None:
+            return
+    pytest.fail("the vehicle answers no TIMESYNC")
+
+
+def _ours(msg) -> bool:
+    """Addressed to this ground station (255/190), not to the flood's (250) or another's."""
+    return getattr(msg, "target_system", 255) == 255
+
+
 def upload(g: GroundLink, msgs: list, count: int | None = None, timeout_s: float = 1.5, retries: int = 5):
     """The ground side of an upload with the spec's retries: COUNT (resent until answered), then answer each
-    request in kind (the vehicle re-requests what it misses); returns the MISSION_ACK (or None)."""
+    request in kind (the vehicle re-requests what it misses); returns the MISSION_ACK (or None). Each answer is
+    matched to its request: a barrier first (:func:`sync`), and only messages addressed to us."""
     kinds = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
-    while g.receive(0.0):  # answers to an earlier exchange (e.g. of a resent COUNT) are not this one's
-        pass
+    sync(g)
     for _ in range(retries):
         g.send(g.mav.mission_count_encode(1, 1, len(msgs) if count is None else count, 0))
-        msg = g.expect(kinds, timeout_s)
+        msg = g.expect(kinds, timeout_s, where=_ours)
         if msg is not None:
             break
     while msg is not None and msg.get_type() != "MISSION_ACK":
         g.send(msgs[min(msg.seq, len(msgs) - 1)])
-        msg = g.expect(kinds, timeout_s)
+        msg = g.expect(kinds, timeout_s, where=_ours)
     return msg
 
 
 def download(g: GroundLink, int_form: bool = True) -> list:
-    g.send(g.mav.mission_request_list_encode(1, 1, 0))
-    count = g.expect("MISSION_COUNT", 2.0)
-    assert count is not None
+    sync(g)
+    for _ in range(5):  # the spec's retries
+        g.send(g.mav.mission_request_list_encode(1, 1, 0))
+        count = g.expect("MISSION_COUNT", 2.0, where=_ours)
+        if count is not None:
+            break
+    assert count is not None, "no MISSION_COUNT"
     out = []
     for seq in range(count.count):
         request = g.mav.mission_request_int_encode if int_form else g.mav.mission_request_encode
         for _ in range(5):  # the spec's retries (the vehicle may be busy with a flood)
             g.send(request(1, 1, seq, 0))
-            msg = g.expect("MISSION_ITEM_INT" if int_form else "MISSION_ITEM", 0.5, where=lambda m: m.seq == seq)
+            msg = g.expect("MISSION_ITEM_INT" if int_form else "MISSION_ITEM", 0.5,
+                           where=lambda m: m.seq == seq and _ours(m))
             if msg is not None:
                 break
         assert msg is not None, f"no item {seq}"

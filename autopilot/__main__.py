@@ -28,6 +28,7 @@ import sys
 
 from autopilot.config import CONTROLLER_NAMES, ConfigError, load_config
 from sitl_common.mavlink_wire import parse_host_port
+from sitl_common.shutdown import arm_exit_deadline
 from sitl_common.tickloop import rt_priority_arg, set_fifo_priority
 from autopilot.telemetry.zenoh_bridge import add_cli_arguments as add_zenoh_arguments
 from autopilot.telemetry.zenoh_bridge import cli_overrides as zenoh_overrides
@@ -106,8 +107,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"autopilot: error: cannot open the HIL or GCS socket: {exc}", file=sys.stderr)
         return 2
     signal.set_wakeup_fd(app.wakeup_fd())  # SIGTERM/SIGINT end the loop's poll at once
-    signal.signal(signal.SIGTERM, app.stop)
-    signal.signal(signal.SIGINT, app.stop)
+
+    def on_signal(*_: object) -> None:  # stop the loop; whatever then blocks the shutdown, exit within 2 s
+        arm_exit_deadline("autopilot")
+        app.stop()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
     if app.gcs is not None:
         gh, gp = app.gcs_address
         outputs = ", ".join(f"{h}:{p}" for h, p in app.gcs.link.outputs) or "none"

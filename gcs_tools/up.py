@@ -5,8 +5,9 @@ autopilot waits, disarmed, for a ground station: QGroundControl on this machine 
 autopilot sends to UDP 127.0.0.1:14550), MAVSDK connects with ``udpin://0.0.0.0:14540``, pymavlink/MAVProxy
 with ``udpin:0.0.0.0:14550`` or ``udpout:127.0.0.1:18570``; ``sitl mission run``, ``sitl takeoff`` … work
 against it. Runs until Ctrl-C (or ``--duration`` seconds), then stops both processes and prints a summary
-(flight time, deadline misses, failsafes, crashes); if either exits on its own the other is stopped and the
-exit status is 1.
+(flight time, deadline misses, failsafes, crashes); if either exits on its own, or hangs (no HEARTBEAT from
+the autopilot, or no plant samples reaching it, for 5 s: sitl up is one of the autopilot's GCS outputs), the
+other is stopped, the error says which, and the exit status is 1.
 
 Wind: calm by default, as in PX4 SITL (no mean wind, no turbulence) — unless the plant configuration (file or
 ``SITL_PLANT_WIND__*``) sets it; ``--wind-intensity severe`` is the paper's wind (mean −8, 10, 6 m/s NED and
@@ -19,8 +20,10 @@ it to a temporary folder that is deleted on stop unless ``--keep`` is given. Eit
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import signal
+import socket
 import sys
 import tempfile
 import time
@@ -36,6 +39,51 @@ from sitl_plant.config import PlantConfig
 
 GCS_LINE = "autopilot: GCS link: "
 ZENOH_LINE = "autopilot: Zenoh telemetry: "
+#: A process that shows no sign of life this long (s) has hung: sitl up says which and stops both.
+HANG_S = 5.0
+_GYRO = 1  # MAV_SYS_STATUS_SENSOR_3D_GYRO: healthy while the plant's samples reach the autopilot
+
+
+class Liveness:
+    """Both processes' signs of life, from the autopilot's own MAVLink stream (``sitl up`` is one of its outputs,
+    sending nothing): its HEARTBEAT (1 Hz) says the autopilot's loop runs; SYS_STATUS's gyro health (1 Hz) says
+    the plant's samples reach it (the sensor failsafe clears it once they stop)."""
+
+    def __init__(self, now_s: float) -> None:
+        from sitl_common.mavlink_wire import DatagramDecoder
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.address = f"127.0.0.1:{self.sock.getsockname()[1]}"
+        self._decoder = DatagramDecoder()
+        self.heartbeat_s = self.samples_s = now_s  # (start: the grace before the first of each)
+
+    def poll(self, now_s: float) -> str | None:
+        """None while both live, else which process hung and why."""
+        for _ in range(1000):  # bounded: a flood of telemetry cannot keep us here
+            try:
+                data = self.sock.recv(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            for lay, frame in self._decoder.split(data):
+                if frame[6] != 1:  # not the autopilot component
+                    continue
+                if lay.msgid == 0:  # HEARTBEAT
+                    self.heartbeat_s = now_s
+                elif lay.msgid == 1 and lay.unpack(frame)[lay.index("onboard_control_sensors_health")] & _GYRO:
+                    self.samples_s = now_s
+        if now_s - self.heartbeat_s > HANG_S:
+            return f"the autopilot hung (running, but no HEARTBEAT for {now_s - self.heartbeat_s:.0f} s)"
+        if now_s - self.samples_s > HANG_S:
+            return (f"the sitl-plant hung (running, but no sensor samples reached the autopilot for "
+                    f"{now_s - self.samples_s:.0f} s)")
+        return None
+
+    def close(self) -> None:
+        self.sock.close()
 
 
 CALM = {"wind": {"intensity": "none", "mean_ned_mps": [0.0, 0.0, 0.0]}}  # sitl up's default: PX4 SITL's still air
@@ -65,12 +113,14 @@ def plant_args(plant: PlantConfig, config_file: Path, log_dir: Path) -> list[str
             "--restart-on-peer-change", "--log-dir", str(log_dir)]
 
 
-def autopilot_args(args, autopilot: AutopilotConfig, seed: int, plant_port: int, log_dir: Path) -> list[str]:
+def autopilot_args(args, autopilot: AutopilotConfig, seed: int, plant_port: int, log_dir: Path,
+                   watch: str | None = None) -> list[str]:
+    """``watch``: one more GCS output (HOST:PORT) besides the configured ones, for :class:`Liveness`."""
     gcs = autopilot.gcs
     out = ["-m", "autopilot", "--plant", f"127.0.0.1:{plant_port}", "--scenario", "none", "--seed", str(seed),
            "--controller", autopilot.controller.name, "--gcs-port", str(gcs.listen_port), "--params", gcs.param_file,
            "--log-dir", str(log_dir)]
-    for o in args.gcs_output or ():
+    for o in (*gcs.outputs, watch) if watch else gcs.outputs:
         out += ["--gcs-output", o]
     for endpoint in args.zenoh_connect or ():
         out += ["--zenoh-connect", endpoint]
@@ -101,6 +151,7 @@ def run(args) -> int:
     config_file = run_dir / "plant_config.toml"
     config_file.write_text(toml_dumps(tree))
     plant = autopilot = None
+    liveness = Liveness(time.monotonic())
     started = False
     stopping = []
     previous = {s: signal.signal(s, lambda *_: stopping.append(True)) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -109,11 +160,13 @@ def run(args) -> int:
         plant = spawn_logged(plant_args(plant_cfg, config_file, run_dir), run_dir / "plant.log")
         m = wait_ready(plant, run_dir / "plant.log", PLANT_READY, "sitl-plant")
         plant_port = int(m.group(2))
-        autopilot = spawn_logged(autopilot_args(args, ap_cfg, plant_cfg.sim.seed, plant_port, run_dir), run_dir / "autopilot.log")
+        autopilot = spawn_logged(autopilot_args(args, ap_cfg, plant_cfg.sim.seed, plant_port, run_dir,
+                                                liveness.address), run_dir / "autopilot.log")
         wait_ready(autopilot, run_dir / "autopilot.log", AUTOPILOT_READY, "autopilot")
         started = True
         text = (run_dir / "autopilot.log").read_text(errors="replace")
         gcs = next((line[len(GCS_LINE):] for line in text.splitlines() if line.startswith(GCS_LINE)), "disabled")
+        gcs = gcs.replace(f", {liveness.address}", "").replace(liveness.address, "none")  # (sitl up's own watch)
         zenoh = next((line[len(ZENOH_LINE):] for line in text.splitlines() if line.startswith(ZENOH_LINE)), "off")
         print(f"sitl up: plant on {plant_cfg.link.listen_host}:{plant_port} (real time "
               f"x{plant_cfg.link.speed_factor:g}; {describe_wind(plant_cfg)}), controller {ap_cfg.controller.name}, "
@@ -124,6 +177,7 @@ def run(args) -> int:
         print(f"  logs: {run_dir}" + ("" if keep else " (deleted on stop; --keep or --log-dir DIR keeps them)")
               + ("   Ctrl-C stops both" if not args.duration else f"   stops after {args.duration:g} s"), flush=True)
         deadline = time.monotonic() + args.duration if args.duration else None
+        liveness.heartbeat_s = liveness.samples_s = time.monotonic()  # both just said they are ready
         while not stopping and (deadline is None or time.monotonic() < deadline):
             for name, proc, log in (("sitl-plant", plant, "plant.log"), ("autopilot", autopilot, "autopilot.log")):
                 if proc.poll() is not None:
@@ -132,6 +186,11 @@ def run(args) -> int:
                     break
             if status:
                 break
+            hung = liveness.poll(time.monotonic())
+            if hung is not None:
+                print(f"sitl up: error: {hung}; stopping both", file=sys.stderr)
+                status = 1
+                break
             time.sleep(0.2)
         print("sitl up: stopping", flush=True)
         return status
@@ -139,6 +198,10 @@ def run(args) -> int:
         print(f"sitl up: error: {exc}", file=sys.stderr)
         return 1
     finally:
+        liveness.close()
+        for proc in (autopilot, plant):
+            if proc is not None and proc.poll() is None:
+                os.kill(proc.pid, signal.SIGCONT)  # a stopped process (SIGSTOP, Ctrl-Z) cannot handle SIGTERM
         terminate(autopilot)
         terminate(plant)
         for s, handler in previous.items():

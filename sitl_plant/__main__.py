@@ -28,6 +28,7 @@ from typing import Any, Sequence
 
 from sitl_plant.config import ConfigError, load_config
 from sitl_common.mavlink_wire import TlogWriter
+from sitl_common.shutdown import arm_exit_deadline
 from sitl_common.tickloop import rt_priority_arg, set_fifo_priority
 from sitl_common.logfile import write_json
 from sitl_plant.flightlog import PlantFlightLog, PlantTimingLog
@@ -147,7 +148,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     runner = PlantRunner(Plant(config), link, config, _emit, flightlog=flightlog, timing_log=timing_log)
 
-    def on_signal(signum: int, _frame: Any) -> None:
+    def on_signal(signum: int, _frame: Any) -> None:  # whatever then blocks the shutdown, exit within 2 s
+        arm_exit_deadline("sitl-plant")
         runner.stop = True
 
     if config.link.paced:

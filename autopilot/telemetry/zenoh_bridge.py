@@ -309,8 +309,10 @@ class ZenohBridge:
                 pass
 
     # ------------------------------------------------------------------ lifecycle
-    def close(self, timeout_s: float = 2.0) -> None:
-        """Flush the queue (up to ``timeout_s``), withdraw the token and queryables, close the session."""
+    def close(self, timeout_s: float = 0.5) -> None:
+        """Flush the queue, withdraw the token and queryables, close the session — each step given at most
+        ``timeout_s``: a peer that stopped reading its socket blocks zenoh's close, and the process must still
+        exit (docs/reliability.md; the token goes with the process's connections all the same)."""
         if self._closed:
             return
         with self._cond:
@@ -318,12 +320,20 @@ class ZenohBridge:
             self._cond.notify_all()
         self._worker.join(timeout_s)
         self._closed = True
-        for entity in (*self._queryables, *self._publishers.values(), self._token):
-            try:
-                entity.undeclare()
-            except Exception:
-                pass
-        self.session.close()
+
+        def release() -> None:
+            for entity in (*self._queryables, *self._publishers.values(), self._token):
+                try:
+                    entity.undeclare()
+                except Exception:
+                    pass
+            self.session.close()
+
+        closer = threading.Thread(target=release, name="zenoh-close", daemon=True)
+        closer.start()
+        closer.join(timeout_s)
+        if closer.is_alive():
+            log.warning("zenoh: the session did not close within %g s (a peer not reading?); leaving it", timeout_s)
 
     def __enter__(self) -> "ZenohBridge":
         return self

@@ -8,7 +8,8 @@ a :class:`TickRecord` to its listeners (the flight log, the Zenoh telemetry, the
 
 A scripted scenario (``run.scenario``, :mod:`autopilot.guidance.scenarios`) is handed to the commander, which
 arms and flies it in Offboard; :attr:`VehicleCore.done` turns true after its last tick. While the plant is
-silent the core keeps the commander running on the wall clock (:meth:`poll`: failsafes, auto-disarm).
+silent for ``hil.plant_timeout_s`` the core keeps the commander running on the wall clock (:meth:`poll`:
+failsafes, auto-disarm).
 No sockets, no files: the app (:mod:`autopilot.app`) is the I/O edge.
 """
 
@@ -59,7 +60,9 @@ class VehicleCore:
     ``make_vehicle(mission)`` builds a vehicle from the current parameters flying that mission executor (at start
     and after a physics reset; the mission survives). :attr:`gcs` (set by the app, optional) gives the ground
     stations' liveness and takes the tick's events. As an event-loop service (``handles`` empty, ``poll``) it
-    runs the commander on the wall clock once the plant has been silent for ``failsafe.sensor_timeout_s``.
+    runs the commander on the wall clock once the plant has been silent for ``hil.plant_timeout_s`` (2 s): a
+    silent plant is a paused simulation (lockstep, paced: its vehicle does not move while it waits) until it is
+    lost; the sensor timeout ``failsafe.sensor_timeout_s`` applies on the simulated clock (Vehicle.tick).
     """
 
     handles = frozenset()
@@ -204,7 +207,7 @@ class VehicleCore:
         if last is None or self.vehicle.t_s is None:
             return
         elapsed = now_s - last
-        if elapsed >= self.config.failsafe.sensor_timeout_s:
+        if elapsed >= self.config.hil.plant_timeout_s:  # (wall clock: a paused plant's vehicle does not move)
             step = self.vehicle.tick_without_sensors(elapsed, gcs_link_alive=self._gcs_alive())
             self._last_tick_s = now_s
             self.blind_ticks += 1

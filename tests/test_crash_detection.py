@@ -153,7 +153,7 @@ def test_after_the_plant_dies_telemetry_says_the_estimate_is_invalid(vehicle):
         assert alive["GPS_RAW_INT"][-1].fix_type >= 3 and alive["SYS_STATUS"][-1].onboard_control_sensors_health \
             & M.MAV_SYS_STATUS_AHRS
         os.kill(vehicle["flight"].plant.pid, signal.SIGKILL)
-        time.sleep(1.5)  # sensor timeout 0.5 s, the last GPS fix 1 s old
+        time.sleep(2.5)  # the plant lost after hil.plant_timeout_s (2 s); the last GPS fix 1 s old
         g.drain()
         dead = collect(2.0)
     finally:

@@ -527,8 +527,10 @@ def test_vehicle_core_sensor_loss_and_physics_reset():
     assert status["armed"] and status["mode"] == "HOLD" and status["landed_state"] == "in_air"
     core.poll(clock[0] + 0.1)  # a short gap: nothing happens
     assert core.blind_ticks == 0
-    for k in range(1, 6):  # the plant is silent: 0.6 s, 0.7 s, ...
-        core.poll(clock[0] + 0.5 + 0.1 * k)
+    core.poll(clock[0] + 1.0)  # silent for 1 s: a paused simulation (a busy machine), nothing happens either
+    assert core.blind_ticks == 0
+    for k in range(1, 6):  # the plant is silent past hil.plant_timeout_s (2 s): lost
+        core.poll(clock[0] + 2.0 + 0.1 * k)
     assert core.blind_ticks > 0 and v.commander.mode is FlightMode.DESCEND
     assert "[critical] Failsafe: sensor data lost, descending" in lines  # the process log, as PX4's console
     plant = Plant(plant_config())  # a restarted plant: its time starts again at 0

@@ -4,7 +4,7 @@ hover holds, the mission completes (`sitl mission run` exits 0, landed and disar
 
 Before paced lockstep, ordinary load like this made the real-time plant fly held commands and a third of such
 flights flipped. Now a busy machine slows simulated time instead (the speed factor achieved is printed). The hogs
-run only while the vehicle flies (about 40 s).
+run only while the vehicle flies (about 25 s; `sitl up --speed-factor 2`: twice the work per wall second).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def test_sitl_up_under_a_cpu_hog_and_five_ground_stations_hovers_and_flies_its_m
     _plan(plan)
     up = subprocess.Popen([*SITL, "up", "--plant-port", "0", "--gcs-port", "0", "--gcs-output", f"127.0.0.1:{out_port}",
                            "--zenoh-listen", "tcp/127.0.0.1:0", "--params", "p.json", "--log-dir", "logs",
-                           "--duration", "120"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           "--speed-factor", "2", "--duration", "120"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                           text=True)
     hogs, stations = [], []
     try:
@@ -91,7 +91,7 @@ def test_sitl_up_under_a_cpu_hog_and_five_ground_stations_hovers_and_flies_its_m
         takeoff = subprocess.run([*SITL, "takeoff", "3", "--wait", "--max-time", "40", *connect], cwd=tmp_path,
                                  capture_output=True, text=True, timeout=60)
         assert takeoff.returncode == 0, takeoff.stdout + takeoff.stderr
-        time.sleep(5.0)  # hover under load
+        time.sleep(3.0)  # hover under load (6 s simulated)
         mission = subprocess.run([*SITL, "mission", "run", str(plan), "--max-time", "60", *connect], cwd=tmp_path,
                                  capture_output=True, text=True, timeout=90)
         loaded_s = time.monotonic() - t0
@@ -107,7 +107,7 @@ def test_sitl_up_under_a_cpu_hog_and_five_ground_stations_hovers_and_flies_its_m
             up.send_signal(2)  # Ctrl-C: stops both, prints the session summary
         rest, _ = up.communicate(timeout=60)
     assert mission.returncode == 0, mission.stdout + mission.stderr + rest
-    assert "4/5 items reached" in mission.stdout and "landed and disarmed" in mission.stdout, mission.stdout
+    assert "4/4 items reached" in mission.stdout and "landed and disarmed" in mission.stdout, mission.stdout
     assert all(n > 100 for n in polled), polled  # every ground station was served its parameters, again and again
     logs = tmp_path / "logs"
     plant = json.loads((logs / "plant_summary.json").read_text())

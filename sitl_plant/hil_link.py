@@ -32,6 +32,7 @@ import math
 import os
 import select
 import time
+from array import array
 from collections import Counter
 from typing import Any, Callable, NamedTuple, Sequence
 
@@ -336,8 +337,10 @@ class PlantRunner:
         self.crashes: list[Crash] = []
         self._held_run = 0
         self._held_reported = 0
-        self._send_log: list[int] = []
-        self._reply_log: list[float] = []
+        # every tick's stamps for the summary's statistics, 16 bytes a tick (a list of Python numbers took ~70:
+        # 24 MB an hour of sitl up, the soak's whole RSS growth)
+        self._send_log = array("d")
+        self._reply_log = array("d")
         self._lost = False
         self._awaiting = False
         self._restart = False

@@ -29,6 +29,7 @@ from autopilot.mavlink.router import Router
 from autopilot.timing import TickTimer
 from autopilot.vehicle.vehicle import Vehicle
 from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, resolve_ipv4
+from sitl_common.crash import crash_summary
 from sitl_common.logfile import write_json
 from sitl_common.tickloop import IdleCollector
 
@@ -233,12 +234,9 @@ class AutopilotApp:
         }
 
     def _crash_summary(self) -> dict:
-        """The crashes detected in the estimate, with the plant summary's keys (the first 20 listed)."""
-        crashes, fs = self.core.crashes, self.config.failsafe
-        return {"crashes": len(crashes),
-                "crash_events": [{"t_s": round(c.t_s, 3), "kind": c.kind, "value": round(c.value, 2)}
-                                 for c in crashes[:20]],
-                "crash_limits": {"tilt_deg": fs.crash_tilt_deg, "impact_mps": fs.crash_impact_speed_mps}}
+        """The crashes the vehicle detected, with the plant summary's keys (sitl_common/crash.py)."""
+        fs = self.config.failsafe
+        return crash_summary(self.core.crashes, fs.crash_tilt_deg, fs.crash_impact_speed_mps)
 
     def close(self) -> dict:
         """Flush and close every log; return (and, with a log dir, write) the summary."""

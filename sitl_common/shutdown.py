@@ -3,9 +3,10 @@ is stuck — a log write blocked on a full pipe or a hung disk, a socket, a libr
 
 :func:`arm_exit_deadline` (idempotent, safe in a signal handler) starts two watchdogs: a daemon thread that, if
 the process is still there after ``deadline_s``, prints one line naming where the main thread is stuck (from a
-helper thread, given 0.1 s: stderr itself may be what blocks) and leaves with ``os._exit(1)``; and, 0.3 s later, :mod:`faulthandler`'s C thread (it needs no interpreter lock, so it also
-ends a process stuck inside C code that holds it) dumping every thread's traceback and exiting. A process that
-finishes its own shutdown in time never hears of either.
+helper thread, given 0.1 s: stderr itself may be what blocks) and leaves with ``os._exit(1)``; and, 0.3 s
+later, :mod:`faulthandler`'s C thread (it needs no interpreter lock, so it also ends a process stuck inside C
+code that holds it) dumping every thread's traceback and exiting. A process that finishes its own shutdown in
+time never hears of either.
 """
 
 from __future__ import annotations

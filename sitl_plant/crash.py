@@ -14,24 +14,10 @@ Two ways a flight ends badly, both judged on the true state, never on what the a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
+from sitl_common.crash import Crash
 from sitl_plant.config import CrashParams
-
-
-@dataclass(frozen=True)
-class Crash:
-    """One crash: when (plant time, s), which kind (``"tilt"``, ``"impact"``) and how bad (deg, m/s)."""
-
-    t_s: float
-    kind: str
-    value: float
-
-    def describe(self, params: CrashParams) -> str:
-        if self.kind == "tilt":
-            return f"tilt {self.value:.0f} deg > {params.tilt_limit_deg:g} deg in the air"
-        return f"ground impact at {self.value:.1f} m/s > {params.impact_speed_mps:g} m/s"
 
 
 def tilt_rad(quaternion: tuple[float, float, float, float]) -> float:

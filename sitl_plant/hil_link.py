@@ -43,7 +43,8 @@ from sitl_common.mavlink_wire import (DROP_REASONS, DatagramDecoder, FrameEncode
 from sitl_common.tickloop import IdleCollector
 from sitl_plant.airframe import euler_to_quaternion
 from sitl_plant.config import PlantConfig
-from sitl_plant.crash import Crash, CrashDetector
+from sitl_common.crash import Crash, crash_summary
+from sitl_plant.crash import CrashDetector
 from sitl_plant.flightlog import PlantFlightLog, PlantTimingLog, timing_summary
 
 SIM_SYSTEM_ID = 1
@@ -400,7 +401,8 @@ class PlantRunner:
         crash = self.crash_detector.update(self._truth, stepped)
         if crash is not None:
             self.crashes.append(crash)
-            self.emit(f"crash at t = {crash.t_s:.2f} s: {crash.describe(self.crash_detector.params)} "
+            lim = self.crash_detector.params
+            self.emit(f"crash at t = {crash.t_s:.2f} s: {crash.describe(lim.tilt_limit_deg, lim.impact_speed_mps)} "
                       f"(crash {len(self.crashes)})")
         self._count_held(held)
         tick_resends = self._tick_resends
@@ -671,10 +673,7 @@ class PlantRunner:
             "resends": self.resends,
             "peer_losses": self.peer_losses,
             "restarts": self.restarts,
-            "crashes": len(self.crashes),
-            "crash_events": [{"t_s": round(c.t_s, 4), "kind": c.kind, "value": round(c.value, 3)}
-                             for c in self.crashes[:20]],
-            "crash_limits": {"tilt_deg": params.tilt_limit_deg, "impact_mps": params.impact_speed_mps},
+            **crash_summary(self.crashes, params.tilt_limit_deg, params.impact_speed_mps),
             "bad_input": self.link.bad_input(),
             "gc_collections": list(self.gc.collections),  # by generation, run in idle time
         })

@@ -42,8 +42,9 @@ def test_a_fall_that_stops_at_the_ground_is_one_impact_a_gentle_landing_none():
     fall = [(2.0 + i * 0.01, -4.0 + 0.5 * 9.81 * (i * 0.01) ** 2, 9.81 * i * 0.01, 0.0) for i in range(91)]
     rest = [(3.0 + i * 0.01, 0.0, 0.0, 0.0) for i in range(50)]
     crashes = _fly(d, climb + fall + rest)
-    assert [c.kind for c in crashes] == ["impact"] and crashes[0].value == pytest.approx(8.6, abs=0.1)  # over its last 50 ms
-    assert d.text(crashes[0]) == "Crash: impact 8.6 m/s > 2.5 m/s"
+    assert [c.kind for c in crashes] == ["impact"]
+    assert crashes[0].value == pytest.approx(8.6, abs=0.1)  # the speed over its last 50 ms
+    assert d.text(crashes[0]) == "Crash: ground impact at 8.6 m/s > 2.5 m/s"
     gentle = [(4.0 + i * 0.01, -4.0 + 0.007 * i, 0.7, 0.0) for i in range(572)] + \
         [(9.8 + i * 0.01, 0.0, 0.0, 0.0) for i in range(50)]
     assert _fly(d, climb + gentle) == []  # a 0.7 m/s landing (after a 2 m/s climb more than 1 s before)
@@ -56,7 +57,7 @@ def test_a_tilt_past_the_limit_in_the_air_is_one_crash_per_excursion():
     steep = [(0.1 + i * 0.01, -2.0, 0.0, math.radians(70 + i)) for i in range(10)]
     crashes = _fly(d, ground + air + steep + air + steep)
     assert [c.kind for c in crashes] == ["tilt", "tilt"] and crashes[0].value == pytest.approx(70, abs=0.01)
-    assert d.text(crashes[0]) == "Crash: tilt 70 deg > 60 deg"
+    assert d.text(crashes[0]) == "Crash: tilt 70 deg > 60 deg in the air"
     on_ground = FailureDetector(60.0, 2.5)
     assert _fly(on_ground, [(0.0, 0.0, 0.0, math.radians(80))]) == []  # tipped over standing: not in the air
 
@@ -122,9 +123,9 @@ def test_a_vehicle_disarmed_in_the_air_crashes_and_the_waiting_land_fails(vehicl
         if land.poll() is None:
             land.kill()
     assert land.returncode == 1, out + err
-    assert re.search(r"sitl land: error: the vehicle crashed \(Crash: impact \d+\.\d m/s > 2\.5 m/s\)", err), err
+    assert re.search(r"sitl land: error: the vehicle crashed \(Crash: ground impact at \d+\.\d m/s > 2\.5 m/s\)", err), err
     assert "landed and disarmed" not in out
-    assert "[critical] Crash: impact" in vehicle["flight"].artifacts.autopilot_log.read_text()
+    assert "[critical] Crash: ground impact at" in vehicle["flight"].artifacts.autopilot_log.read_text()
 
 
 def test_after_the_plant_dies_telemetry_says_the_estimate_is_invalid(vehicle):

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+
+from sitl_common.crash import Crash
 
 #: The measured speed is the position's change over this many ticks (0.05 s at 100 Hz: noise ~0.03 m/s).
 SPEED_SPAN_TICKS = 5
@@ -34,22 +35,7 @@ GROUND_MARGIN_M = 0.5
 AIRBORNE_M = 0.3
 
 
-@dataclass(frozen=True)
-class Crash:
-    """One crash the vehicle detected: when (vehicle time, s), which kind (``"tilt"``, ``"impact"``), how bad
-    (deg, m/s)."""
-
-    t_s: float
-    kind: str
-    value: float
-
-    def text(self, tilt_limit_deg: float, impact_limit_mps: float) -> str:
-        """The STATUSTEXT (≤ 50 characters), ``Crash: …`` as ground tools look for it."""
-        if self.kind == "tilt":
-            return f"Crash: tilt {self.value:.0f} deg > {tilt_limit_deg:g} deg"
-        return f"Crash: impact {self.value:.1f} m/s > {impact_limit_mps:g} m/s"
-
-
+#: A crash's STATUSTEXT starts so (``Crash: ground impact at 7.7 m/s > 2.5 m/s``); ground tools look for it.
 CRASH_PREFIX = "Crash:"
 
 
@@ -105,7 +91,8 @@ class FailureDetector:
         return crash
 
     def text(self, crash: Crash) -> str:
-        return crash.text(self.tilt_limit_deg, self.impact_speed_mps)
+        """The crash's STATUSTEXT (≤ 50 characters)."""
+        return f"{CRASH_PREFIX} {crash.describe(self.tilt_limit_deg, self.impact_speed_mps)}"
 
 
 __all__ = ["FailureDetector", "Crash", "CRASH_PREFIX"]

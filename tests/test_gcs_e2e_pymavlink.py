@@ -2,8 +2,10 @@
 `sitl takeoff/land`, and bad input during a flight (malformed missions, command/request floods, invalid
 parameter writes) that changes nothing the vehicle does.
 
-The bad-input flight runs in real time; its loop-timing figures (the plant's sensor→actuator round trip and
-deadline misses before and during the flood) are printed: ``pytest -s -k flood tests/test_gcs_e2e_pymavlink.py``.
+The bad-input flight runs in real time, paced lockstep as `sitl up` flies (a loaded machine slows simulated
+time down instead of flying held commands, whose failsafe would land the hover); its loop-timing figures (the
+plant's sensor→actuator round trip and deadline misses before and during the flood) are printed:
+``pytest -s -k flood tests/test_gcs_e2e_pymavlink.py``.
 """
 
 from __future__ import annotations
@@ -36,9 +38,9 @@ GCS_LINE = re.compile(r"autopilot: GCS link: listening on [\d.]+:(\d+)")
 REAL32, INT32 = M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32
 
 
-def start_vehicle(out: Path, *, realtime: bool = False, duration_s: float = 3600.0) -> tuple[TwoProcessFlight, int]:
+def start_vehicle(out: Path, *, paced: bool = False, duration_s: float = 3600.0) -> tuple[TwoProcessFlight, int]:
     flight = TwoProcessFlight(
-        out, scenario="none", duration_s=duration_s, realtime=realtime,
+        out, scenario="none", duration_s=duration_s, paced=paced,
         plant_overrides={"wind": {"intensity": "light", "mean_ned_mps": [2.0, 1.0, 0.0]}},
         autopilot_overrides={"gcs": {"listen_port": 0, "outputs": [f"127.0.0.1:{SITL_PORT}"], "param_file": ""},
                              "commander": {"disarm_preflight_s": 0.0, "rtl_return_alt_m": 12.0}})
@@ -83,10 +85,21 @@ def _ours(msg) -> bool:
     return getattr(msg, "target_system", 255) == 255
 
 
-def upload(g: GroundLink, msgs: list, count: int | None = None, timeout_s: float = 1.5, retries: int = 5):
+def upload(g: GroundLink, msgs: list, count: int | None = None, timeout_s: float = 1.5, retries: int = 5,
+           attempts: int = 3):
     """The ground side of an upload with the spec's retries: COUNT (resent until answered), then answer each
     request in kind (the vehicle re-requests what it misses); returns the MISSION_ACK (or None). Each answer is
-    matched to its request: a barrier first (:func:`sync`), and only messages addressed to us."""
+    matched to its request: a barrier first (:func:`sync`), and only messages addressed to us. An upload the
+    vehicle cancelled (OPERATION_CANCELLED: our items were lost more often than it re-requests, as under a
+    flood that fills its socket buffer) is started again, up to ``attempts`` times."""
+    for _ in range(attempts):
+        ack = _upload_once(g, msgs, count, timeout_s, retries)
+        if ack is None or ack.type != MissionResult.OPERATION_CANCELLED:
+            return ack
+    return ack
+
+
+def _upload_once(g: GroundLink, msgs: list, count: int | None, timeout_s: float, retries: int):
     kinds = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
     sync(g)
     for _ in range(retries):
@@ -213,10 +226,10 @@ def _param(g: GroundLink, name: str, value: float, ptype: int):
 
 
 def test_bad_input_during_a_flight_changes_nothing(tmp_path):
-    """Real time: hover at 3 m; then malformed missions, invalid parameter writes and a command/request/garbage
+    """Real time (paced lockstep): hover at 3 m; then malformed missions, invalid parameter writes and a command/request/garbage
     flood. Every malformed upload is refused with its MAV_MISSION_RESULT and the old mission stays; every invalid
     write is echoed with the value kept; the hover holds; the loop's figures are printed."""
-    flight, port = start_vehicle(tmp_path, realtime=True, duration_s=16.0)
+    flight, port = start_vehicle(tmp_path, paced=True, duration_s=16.0)
     address = ("127.0.0.1", port)
     g = GroundLink(address)
     stop, sent = threading.Event(), [0]

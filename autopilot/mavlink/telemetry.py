@@ -28,6 +28,7 @@ from autopilot.config import GcsRates
 from autopilot.guidance.geo import ned_to_geodetic
 from autopilot.mavlink.commands import CommandOutcome, CommandRequest, CommandService
 from autopilot.mavlink.service import PROTOCOL_CAPABILITIES, SYSTEM_ID, Peer, SendFn
+from autopilot.mavlink.statustext import statustext
 from autopilot.telemetry.schema import quaternion_wxyz
 from autopilot.vehicle.modes import FlightMode, base_mode
 from autopilot.vehicle.vehicle import GpsFix, VehicleSnapshot
@@ -169,7 +170,8 @@ def gps_healthy(snap: VehicleSnapshot) -> bool:
 
 
 def sys_status(mav, snap: VehicleSnapshot, load: float = 0.0, errors_comm: int = 0):
-    """SYS_STATUS: sensors present/enabled/healthy (incl. the pre-arm bit), loop load, battery."""
+    """SYS_STATUS: sensors present/enabled/healthy (incl. the pre-arm bit and the geofence: present, enabled
+    while one is enforced, healthy unless breached), loop load, battery."""
     health = 0
     if snap.sensors_alive:
         health |= _IMU | CONTROLS
@@ -182,8 +184,10 @@ def sys_status(mav, snap: VehicleSnapshot, load: float = 0.0, errors_comm: int =
         health |= M.MAV_SYS_STATUS_SENSOR_BATTERY
     if snap.prearm_ok:
         health |= M.MAV_SYS_STATUS_PREARM_CHECK
-    present = SENSORS | CONTROLS
-    enabled = SENSORS | (CONTROLS if snap.armed else 0)
+    if not snap.geofence_breached:  # (MAVProxy says "fence breach" when the bit is present and unhealthy)
+        health |= M.MAV_SYS_STATUS_GEOFENCE
+    present = SENSORS | CONTROLS | M.MAV_SYS_STATUS_GEOFENCE
+    enabled = SENSORS | (CONTROLS if snap.armed else 0) | (M.MAV_SYS_STATUS_GEOFENCE if snap.geofence_enabled else 0)
     return mav.sys_status_encode(present, enabled, health & present, _int_or(load, 1000.0, 0, 0, 1000),
                                  _int_or(b.voltage_v, 1000.0, UINT16_MAX, 0, UINT16_MAX - 1),
                                  _int_or(b.current_a, 100.0, -1, -1, INT16_MAX),
@@ -317,10 +321,6 @@ def wind_cov(mav, snap: VehicleSnapshot):
                                    math.nan, math.nan)
     return mav.wind_cov_encode(int(snap.t_s * 1e6), float(w[0]), float(w[1]), float(w[2]),
                                snap.wind_std_horizontal_mps, snap.wind_std_vertical_mps, alt, math.nan, math.nan)
-
-
-def statustext(mav, severity: int, text: str):
-    return mav.statustext_encode(int(severity), text.encode("utf-8", "replace")[:50], 0, 0)
 
 
 def flight_sw_version() -> int:

@@ -18,7 +18,7 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from autopilot.vehicle.failure_detector import FailureDetector
-from gcs_tools.launch import fly_two_process, TwoProcessFlight
+from gcs_tools.launch import TwoProcessFlight, fly_two_process
 from mavharness import GroundLink
 
 GCS_LINE = re.compile(r"autopilot: GCS link: listening on [\d.]+:(\d+)")

@@ -200,6 +200,10 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
          "Geofence breach action: 0 none, 1 warn, 2 hold, 3 return, 4 terminate (land), 5 land"),
     _real("GF_MAX_HOR_DIST", "failsafe.geofence_max_hor_dist_m", 0.0, 10000.0, "Max distance from home [m], 0 off"),
     _real("GF_MAX_VER_DIST", "failsafe.geofence_max_ver_dist_m", 0.0, 10000.0, "Max height above home [m], 0 off"),
+    # crash detection in the vehicle's measurements (vehicle/failure_detector.py; PX4's FD_FAIL_R/FD_FAIL_P in one)
+    _real("FD_FAIL_TILT", "failsafe.crash_tilt_deg", 1.0, 180.0, "Crash: measured tilt in the air above [deg]"),
+    _real("FD_IMPACT_V", "failsafe.crash_impact_speed_mps", 0.1, 50.0,
+          "Crash: a stop at the ground within 1 s of this speed [m/s]"),
     # simulated battery
     _int("BAT1_N_CELLS", "battery.cells", 1, 14, "Series LiPo cells"),
     _real("BAT1_CAPACITY", "battery.capacity_mah", 10.0, 1e6, "Capacity [mAh]"),

@@ -14,24 +14,24 @@ import time
 
 from autopilot.vehicle.commander import FORCE_MAGIC
 from autopilot.vehicle.modes import SELECTABLE_MODES, decode_custom_mode, mode_from_name
-from gcs_tools.mission_cmd import DEFAULT_CONNECT, Link, VehicleError, _command
-from gcs_tools.signing import add_signing_argument, signing_key
+from gcs_tools.mission_cmd import Link, VehicleError, _command, link_arguments
+from gcs_tools.signing import signing_key
 
 COMMON = """\
 --connect as in `sitl mission`: by default udpin:0.0.0.0:14550 listens where the autopilot sends its
-QGroundControl stream (or udpout:127.0.0.1:18570 to speak first). Exit status: 0 accepted (and done, with
---wait); 1 no vehicle heard, refused, not done within --max-time, or the vehicle reported a crash (STATUSTEXT
-"Crash: ...") while waiting; 2 bad arguments."""
+QGroundControl stream (or udpout:127.0.0.1:18570 to speak first); --vehicle SYSID picks one of several
+(sitl up --vehicles N). Exit status: 0 accepted (and done, with --wait); 1 no vehicle heard, refused, not done
+within --max-time, or the vehicle reported a crash (STATUSTEXT "Crash: ...") while waiting; 2 bad arguments."""
 
 DESCRIPTIONS = {
     "arm": "Arm the vehicle (MAV_CMD_COMPONENT_ARM_DISARM, param1 = 1). The vehicle runs its pre-arm checks "
            "(sensors, GPS, battery, mode) and says why it refuses; --force skips them (param2 = 21196).",
     "disarm": "Disarm the vehicle (MAV_CMD_COMPONENT_ARM_DISARM, param1 = 0). Refused in the air unless --force: "
               "then the motors stop where it is.",
-    "takeoff": "Take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF, param7 = ALT, as MAVSDK sends it to a "
-               "MAV_AUTOPILOT_GENERIC vehicle; default: the vehicle's MIS_TAKEOFF_ALT), arming first when "
-               "disarmed as QGroundControl's takeoff action does. --wait: until the climb is done and the "
-               "vehicle holds.",
+    "takeoff": "Take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF as COMMAND_INT in "
+               "MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, z = ALT; default: the vehicle's MIS_TAKEOFF_ALT, a COMMAND_LONG "
+               "with all params NaN as MAVSDK sends it to PX4), arming first when disarmed. --wait: until the "
+               "climb is done and the vehicle holds.",
     "land": "Land where the vehicle is (MAV_CMD_NAV_LAND). --wait: until it has landed and disarmed.",
     "rtl": "Return to launch: climb to the return altitude, fly home, land (MAV_CMD_NAV_RETURN_TO_LAUNCH). "
            "--wait: until it has landed and disarmed.",
@@ -60,10 +60,11 @@ def _reasons(link: Link, seconds: float = 0.3) -> list[str]:
     return out
 
 
-def send(link: Link, what: str, command: int, *params: float) -> None:
-    """Send ``command``; VehicleError (with the vehicle's reason) unless it is ACCEPTED."""
+def send(link: Link, what: str, command: int, *params: float, frame: int | None = None) -> None:
+    """Send ``command`` (COMMAND_INT in ``frame`` if given); VehicleError (with the vehicle's reason) unless it is
+    ACCEPTED."""
     ml = link.mavutil.mavlink
-    result = _command(link, command, *params)
+    result = _command(link, command, *params, frame=frame)
     if result != ml.MAV_RESULT_ACCEPTED:
         reasons = _reasons(link)
         why = f": {'; '.join(reasons)}" if reasons else ""
@@ -130,9 +131,11 @@ def cmd_takeoff(args, link: Link) -> int:
     ml = link.mavutil.mavlink
     if not is_armed(link):
         send(link, "arm", ml.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-    alt = NAN if args.altitude is None else args.altitude
-    send(link, "takeoff" if args.altitude is None else f"takeoff to {args.altitude:g} m",
-         ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN, alt)
+    if args.altitude is None:
+        send(link, "takeoff", ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN, NAN)
+    else:  # above home whatever the vehicle reads a COMMAND_LONG's param7 as (PX4: AMSL)
+        send(link, f"takeoff to {args.altitude:g} m", ml.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, NAN, NAN, NAN,
+             args.altitude, frame=ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
     if args.wait:
         wait_takeoff(link, args.max_time)
     return 0
@@ -189,13 +192,7 @@ def run(args) -> int:
 
 
 def register(sub) -> None:
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
-                        help=f"pymavlink connection (default {DEFAULT_CONNECT}; or udpout:127.0.0.1:18570)")
-    common.add_argument("--timeout", type=float, default=10.0, metavar="S",
-                        help="wait this long for the vehicle's HEARTBEAT (default 10)")
-    common.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: the first heard)")
-    add_signing_argument(common)
+    common = link_arguments()
     waiting = argparse.ArgumentParser(add_help=False)
     waiting.add_argument("--wait", action="store_true", help="follow the vehicle until the action is done")
     waiting.add_argument("--max-time", type=float, default=300.0, metavar="S", help="give up waiting after S")

@@ -29,6 +29,7 @@ import sys
 
 from autopilot.config import CONTROLLER_NAMES, GCS_PROFILES, ConfigError, load_config
 from sitl_common.mavlink_wire import parse_host_port
+from sitl_common.shutdown import arm_exit_deadline
 from sitl_common.tickloop import rt_priority_arg, set_fifo_priority
 from autopilot.telemetry.zenoh_bridge import add_cli_arguments as add_zenoh_arguments
 from autopilot.telemetry.zenoh_bridge import cli_overrides as zenoh_overrides
@@ -117,8 +118,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"autopilot: error: cannot open the HIL or GCS socket: {exc}", file=sys.stderr)
         return 2
     signal.set_wakeup_fd(app.wakeup_fd())  # SIGTERM/SIGINT end the loop's poll at once
-    signal.signal(signal.SIGTERM, app.stop)
-    signal.signal(signal.SIGINT, app.stop)
+
+    def on_signal(*_: object) -> None:  # stop the loop; whatever then blocks the shutdown, exit within 2 s
+        arm_exit_deadline("autopilot")
+        app.stop()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
     if app.gcs is not None:
         gh, gp = app.gcs_address
         outputs = ", ".join(f"{h}:{p}" for h, p in app.gcs.link.outputs) or "none"
@@ -142,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     t = summary["timing"]
     stderr_log(f"stopped after {summary['link']['ticks']} ticks; compute p50 {t['compute_ms']['p50']:.3f} ms, "
                f"p99 {t['compute_ms']['p99']:.3f} ms; dropped {sum(summary['drops'].values())} bad frames; "
-               f"rejected {sum(summary['link']['rejected'].values())} samples")
+               f"rejected {sum(summary['link']['rejected'].values())} samples; crashes {summary['crashes']}")
     # Done and flushed. A launcher's SIGTERM may cross our own exit (a scenario ends as the plant does): the
     # interpreter's shutdown restores the default handler, which would end us with -15; ignored ones it keeps.
     signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -30,6 +30,7 @@ from autopilot.mavlink.service import COMPONENT_ID, SYSTEM_ID  # the defaults; c
 from autopilot.timing import TickTimer
 from autopilot.vehicle.vehicle import Vehicle
 from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder, MavlinkSocket, Peer, TlogWriter, resolve_ipv4
+from sitl_common.crash import crash_summary
 from sitl_common.logfile import write_json
 from sitl_common.tickloop import IdleCollector
 
@@ -225,9 +226,15 @@ class AutopilotApp:
             "service_errors": self.hil_router.service_errors,
             "controller_errors": self.core.controller_errors,
             "motor_stops": self.core.motor_stops,
+            **self._crash_summary(),
             "timing": self.timer.summary(),
             "gc_collections": list(self.gc.collections),  # by generation, run in idle time
         }
+
+    def _crash_summary(self) -> dict:
+        """The crashes the vehicle detected, with the plant summary's keys (sitl_common/crash.py)."""
+        fs = self.config.failsafe
+        return crash_summary(self.core.crashes, fs.crash_tilt_deg, fs.crash_impact_speed_mps)
 
     def close(self) -> dict:
         """Flush and close every log; return (and, with a log dir, write) the summary."""

@@ -8,7 +8,8 @@ a :class:`TickRecord` to its listeners (the flight log, the Zenoh telemetry, the
 
 A scripted scenario (``run.scenario``, :mod:`autopilot.guidance.scenarios`) is handed to the commander, which
 arms and flies it in Offboard; :attr:`VehicleCore.done` turns true after its last tick. While the plant is
-silent the core keeps the commander running on the wall clock (:meth:`poll`: failsafes, auto-disarm).
+silent for ``hil.plant_timeout_s`` the core keeps the commander running on the wall clock (:meth:`poll`:
+failsafes, auto-disarm).
 No sockets, no files: the app (:mod:`autopilot.app`) is the I/O edge.
 """
 
@@ -59,7 +60,9 @@ class VehicleCore:
     ``make_vehicle(mission)`` builds a vehicle from the current parameters flying that mission executor (at start
     and after a physics reset; the mission survives). :attr:`gcs` (set by the app, optional) gives the ground
     stations' liveness and takes the tick's events. As an event-loop service (``handles`` empty, ``poll``) it
-    runs the commander on the wall clock once the plant has been silent for ``failsafe.sensor_timeout_s``.
+    runs the commander on the wall clock once the plant has been silent for ``hil.plant_timeout_s`` (2 s): a
+    silent plant is a paused simulation (lockstep, paced: its vehicle does not move while it waits) until it is
+    lost; the sensor timeout ``failsafe.sensor_timeout_s`` applies on the simulated clock (Vehicle.tick).
     """
 
     handles = frozenset()
@@ -81,6 +84,7 @@ class VehicleCore:
         self.resets = 0
         self.blind_ticks = 0
         self.vehicle_errors = 0
+        self._earlier_crashes: list = []  # the crashes of the vehicles before a physics reset
         self.done = False  # the scenario has flown its last tick
         self._period_s = 1.0 / config.controller.rate_hz
         self._last_act = Actuation(_MOTORS_OFF, False)
@@ -95,6 +99,12 @@ class VehicleCore:
         if self.scenario is not None:
             vehicle.commander.start_scenario(self.scenario)
         return vehicle
+
+    @property
+    def crashes(self) -> list:
+        """Every crash the vehicle detected in its estimate (:class:`autopilot.vehicle.failure_detector.Crash`),
+        across physics resets, in order."""
+        return self._earlier_crashes + self.vehicle.failure_detector.crashes
 
     @property
     def controller_errors(self) -> int:
@@ -153,6 +163,7 @@ class VehicleCore:
         """The plant restarted its flight: a new vehicle (disarmed, fresh commander and estimate; the mission and
         a scripted scenario start over), as ArduPilot's physics reset."""
         self.resets += 1
+        self._earlier_crashes += self.vehicle.failure_detector.crashes
         self.vehicle = self._new_vehicle()
         self._last_act = Actuation(_MOTORS_OFF, False)
         self._was_armed = False
@@ -196,7 +207,7 @@ class VehicleCore:
         if last is None or self.vehicle.t_s is None:
             return
         elapsed = now_s - last
-        if elapsed >= self.config.failsafe.sensor_timeout_s:
+        if elapsed >= self.config.hil.plant_timeout_s:  # (wall clock: a paused plant's vehicle does not move)
             step = self.vehicle.tick_without_sensors(elapsed, gcs_link_alive=self._gcs_alive())
             self._last_tick_s = now_s
             self.blind_ticks += 1

@@ -5,8 +5,9 @@ autopilot waits, disarmed, for a ground station: QGroundControl on this machine 
 autopilot sends to UDP 127.0.0.1:14550), MAVSDK connects with ``udpin://0.0.0.0:14540``, pymavlink/MAVProxy
 with ``udpin:0.0.0.0:14550`` or ``udpout:127.0.0.1:18570``; ``sitl mission run``, ``sitl takeoff`` … work
 against it. Runs until Ctrl-C (or ``--duration`` seconds), then stops both processes and prints a summary
-(flight time, deadline misses, failsafes, crashes); if either exits on its own the other is stopped and the
-exit status is 1.
+(flight time, deadline misses, failsafes, crashes); if either exits on its own, or hangs (no HEARTBEAT from
+the autopilot, or no plant samples reaching it, for 5 s: sitl up is one of the autopilot's GCS outputs), the
+other is stopped, the error says which, and the exit status is 1.
 
 Wind: calm by default, as in PX4 SITL (no mean wind, no turbulence) — unless the plant configuration (file or
 ``SITL_PLANT_WIND__*``) sets it; ``--wind-intensity severe`` is the paper's wind (mean −8, 10, 6 m/s NED and
@@ -28,6 +29,7 @@ import argparse
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -49,6 +51,51 @@ from sitl_plant.config import PlantConfig
 
 GCS_LINE = "autopilot: GCS link: "
 ZENOH_LINE = "autopilot: Zenoh telemetry: "
+#: A process that shows no sign of life this long (s) has hung: sitl up says which and stops both.
+HANG_S = 5.0
+_GYRO = 1  # MAV_SYS_STATUS_SENSOR_3D_GYRO: healthy while the plant's samples reach the autopilot
+
+
+class Liveness:
+    """Both processes' signs of life, from the autopilot's own MAVLink stream (``sitl up`` is one of its outputs,
+    sending nothing): its HEARTBEAT (1 Hz) says the autopilot's loop runs; SYS_STATUS's gyro health (1 Hz) says
+    the plant's samples reach it (the sensor failsafe clears it once they stop)."""
+
+    def __init__(self, now_s: float) -> None:
+        from sitl_common.mavlink_wire import DatagramDecoder
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.address = f"127.0.0.1:{self.sock.getsockname()[1]}"
+        self._decoder = DatagramDecoder()
+        self.heartbeat_s = self.samples_s = now_s  # (start: the grace before the first of each)
+
+    def poll(self, now_s: float) -> str | None:
+        """None while both live, else which process hung and why."""
+        for _ in range(1000):  # bounded: a flood of telemetry cannot keep us here
+            try:
+                data = self.sock.recv(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            for lay, frame in self._decoder.split(data):
+                if frame[6] != 1:  # not the autopilot component
+                    continue
+                if lay.msgid == 0:  # HEARTBEAT
+                    self.heartbeat_s = now_s
+                elif lay.msgid == 1 and lay.unpack(frame)[lay.index("onboard_control_sensors_health")] & _GYRO:
+                    self.samples_s = now_s
+        if now_s - self.heartbeat_s > HANG_S:
+            return f"the autopilot hung (running, but no HEARTBEAT for {now_s - self.heartbeat_s:.0f} s)"
+        if now_s - self.samples_s > HANG_S:
+            return (f"the sitl-plant hung (running, but no sensor samples reached the autopilot for "
+                    f"{now_s - self.samples_s:.0f} s)")
+        return None
+
+    def close(self) -> None:
+        self.sock.close()
 
 
 CALM = {"wind": {"intensity": "none", "mean_ned_mps": [0.0, 0.0, 0.0]}}  # sitl up's default: PX4 SITL's still air
@@ -85,18 +132,19 @@ def plant_args(plant: PlantConfig, config_file: Path, log_dir: Path) -> list[str
 
 
 def autopilot_args(args, autopilot: AutopilotConfig, seed: int, plant_port: int, log_dir: Path,
-                   zenoh_connect: list[str] | None = None) -> list[str]:
+                   zenoh_connect: list[str] | None = None, watch: str | None = None) -> list[str]:
     """The autopilot's command line; ``autopilot`` is this vehicle's configuration (gcs_tools.fleet), whose
     identity (sysid, GCS port and outputs, parameter file, Zenoh key space) goes as flags, so that neither the
     environment nor the file can give two vehicles the same one. ``zenoh_connect``: where a second vehicle
-    joins the first's Zenoh session (default: ``--zenoh-connect`` / ``--zenoh-listen`` as given)."""
+    joins the first's Zenoh session (default: ``--zenoh-connect`` / ``--zenoh-listen`` as given). ``watch``: one
+    more GCS output (HOST:PORT) besides the configured ones, for :class:`Liveness`."""
     gcs = autopilot.gcs
     out = ["-m", "autopilot", "--plant", f"127.0.0.1:{plant_port}", "--scenario", "none", "--seed", str(seed),
            "--controller", autopilot.controller.name, "--sysid", str(gcs.system_id),
            "--gcs-port", str(gcs.listen_port), "--params", gcs.param_file, "--gcs-profile", gcs.profile,
            "--log-dir", str(log_dir),
            "--zenoh-vehicle", autopilot.zenoh.vehicle]
-    for o in gcs.outputs:
+    for o in (*gcs.outputs, watch) if watch else gcs.outputs:
         out += ["--gcs-output", o]
     if zenoh_connect is not None:  # the default listen endpoint given with a connect one means: no listener
         out += [a for e in zenoh_connect for a in ("--zenoh-connect", e)] + ["--zenoh-listen", ZenohParams().listen[0]]
@@ -134,6 +182,7 @@ class VehicleProcesses:
     plant: subprocess.Popen | None = None
     autopilot: subprocess.Popen | None = None
     plant_port: int = 0
+    liveness: Liveness | None = None  # its signs of life (set by run)
 
     @property
     def name(self) -> str:
@@ -181,6 +230,8 @@ def run(args) -> int:
     fleet = [VehicleProcesses(i, vehicle_plant(plant_cfg, i), vehicle_autopilot(ap_cfg, i, n),
                               vehicle_log_dir(run_dir, i, n)) for i in range(1, n + 1)]
     join = zenoh_join(args, ap_cfg) if n > 1 else None
+    for v in fleet:
+        v.liveness = Liveness(time.monotonic())
     started = False
     stopping = []
     previous = {s: signal.signal(s, lambda *_: stopping.append(True)) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -192,13 +243,15 @@ def run(args) -> int:
             m = wait_ready(v.plant, v.log_dir / "plant.log", PLANT_READY, "sitl-plant")
             v.plant_port = int(m.group(2))
             v.autopilot = spawn_logged(autopilot_args(args, v.autopilot_cfg, v.plant_cfg.sim.seed, v.plant_port,
-                                                      v.log_dir, join if v.index > 1 else None),
+                                                      v.log_dir, join if v.index > 1 else None, v.liveness.address),
                                        v.log_dir / "autopilot.log")
         for v in fleet:
             wait_ready(v.autopilot, v.log_dir / "autopilot.log", AUTOPILOT_READY, "autopilot")
         started = True
         print_banner(args, fleet, run_dir, keep)
         deadline = time.monotonic() + args.duration if args.duration else None
+        for v in fleet:  # both just said they are ready
+            v.liveness.heartbeat_s = v.liveness.samples_s = time.monotonic()
         while not stopping and (deadline is None or time.monotonic() < deadline):
             gone = next(((v, name, proc, log) for v in fleet for name, proc, log in v.processes()
                          if proc.poll() is not None), None)
@@ -208,6 +261,14 @@ def run(args) -> int:
                 print(f"sitl up: error: {where}{process_error(name, proc, log)}", file=sys.stderr)
                 status = 1
                 break
+            now = time.monotonic()
+            hung = next(((v, h) for v in fleet if (h := v.liveness.poll(now)) is not None), None)
+            if hung is not None:
+                where = f"{hung[0].name}: " if n > 1 else ""
+                print(f"sitl up: error: {where}{hung[1]}; stopping {'both' if n == 1 else 'them all'}",
+                      file=sys.stderr)
+                status = 1
+                break
             time.sleep(0.2)
         print("sitl up: stopping", flush=True)
         return status
@@ -215,6 +276,12 @@ def run(args) -> int:
         print(f"sitl up: error: {exc}", file=sys.stderr)
         return 1
     finally:
+        for v in fleet:
+            if v.liveness is not None:
+                v.liveness.close()
+            for _, proc, _ in v.processes():
+                if proc is not None and proc.poll() is None:
+                    os.kill(proc.pid, signal.SIGCONT)  # a stopped process (SIGSTOP, Ctrl-Z) cannot handle SIGTERM
         for v in fleet:
             terminate(v.autopilot)
         for v in fleet:
@@ -233,6 +300,13 @@ def run(args) -> int:
             shutil.rmtree(run_dir, ignore_errors=True)
 
 
+def gcs_line(v: VehicleProcesses) -> str:
+    """The autopilot's GCS link line without sitl up's own watch output."""
+    text = log_line(v.log_dir / "autopilot.log", GCS_LINE, "disabled")
+    watch = v.liveness.address if v.liveness is not None else None
+    return text if watch is None else text.replace(f", {watch}", "").replace(watch, "none")
+
+
 def print_banner(args, fleet: list[VehicleProcesses], run_dir: Path, keep: bool) -> None:
     """What is running and how to reach it: one block for one vehicle (as ever), one line per vehicle for more."""
     first = fleet[0]
@@ -241,7 +315,7 @@ def print_banner(args, fleet: list[VehicleProcesses], run_dir: Path, keep: bool)
     where = f"real time x{plant_cfg.link.speed_factor:g}; {describe_wind(plant_cfg)}"
     if len(fleet) == 1:
         print(f"sitl up: plant on {plant_cfg.link.listen_host}:{first.plant_port} ({where}), controller "
-              f"{ap_cfg.controller.name}, autopilot GCS link {log_line(first.log_dir / 'autopilot.log', GCS_LINE, 'disabled')}")
+              f"{ap_cfg.controller.name}, autopilot GCS link {gcs_line(first)}")
         print("  QGroundControl: just start it (it listens on UDP 14550)   MAVSDK: udpin://0.0.0.0:14540")
         print("  pymavlink / MAVProxy: udpin:0.0.0.0:14550   sitl mission run FILE, sitl takeoff, sitl land ...")
     else:
@@ -251,7 +325,7 @@ def print_banner(args, fleet: list[VehicleProcesses], run_dir: Path, keep: bool)
             g = v.autopilot_cfg.gcs
             api = next((o.rpartition(":")[2] for o in g.outputs if int(o.rpartition(":")[2]) != QGC_PORT), None)
             print(f"  {v.name}: sysid {g.system_id}, plant {v.plant_cfg.link.listen_host}:{v.plant_port}, GCS link "
-                  f"{log_line(v.log_dir / 'autopilot.log', GCS_LINE, 'disabled')}"
+                  f"{gcs_line(v)}"
                   + (f" (MAVSDK udpin://0.0.0.0:{api})" if api else "")
                   + f", Zenoh sitl/{v.autopilot_cfg.zenoh.vehicle}, logs {v.log_dir.name}/")
         print("  sitl takeoff --vehicle N, sitl mission run --vehicle N FILE ... address one by sysid")

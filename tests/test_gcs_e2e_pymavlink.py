@@ -2,8 +2,10 @@
 `sitl takeoff/land`, and bad input during a flight (malformed missions, command/request floods, invalid
 parameter writes) that changes nothing the vehicle does.
 
-The bad-input flight runs in real time; its loop-timing figures (the plant's sensor→actuator round trip and
-deadline misses before and during the flood) are printed: ``pytest -s -k flood tests/test_gcs_e2e_pymavlink.py``.
+The bad-input flight runs in real time, paced lockstep as `sitl up` flies (a loaded machine slows simulated
+time down instead of flying held commands, whose failsafe would land the hover); its loop-timing figures (the
+plant's sensor→actuator round trip and deadline misses before and during the flood) are printed:
+``pytest -s -k flood tests/test_gcs_e2e_pymavlink.py``.
 """
 
 from __future__ import annotations
@@ -36,9 +38,9 @@ GCS_LINE = re.compile(r"autopilot: GCS link: listening on [\d.]+:(\d+)")
 REAL32, INT32 = M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32
 
 
-def start_vehicle(out: Path, *, realtime: bool = False, duration_s: float = 3600.0) -> tuple[TwoProcessFlight, int]:
+def start_vehicle(out: Path, *, paced: bool = False, duration_s: float = 3600.0) -> tuple[TwoProcessFlight, int]:
     flight = TwoProcessFlight(
-        out, scenario="none", duration_s=duration_s, realtime=realtime,
+        out, scenario="none", duration_s=duration_s, paced=paced,
         plant_overrides={"wind": {"intensity": "light", "mean_ned_mps": [2.0, 1.0, 0.0]}},
         autopilot_overrides={"gcs": {"listen_port": 0, "outputs": [f"127.0.0.1:{SITL_PORT}"], "param_file": ""},
                              "commander": {"disarm_preflight_s": 0.0, "rtl_return_alt_m": 12.0}})
@@ -63,33 +65,69 @@ def sitl(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=timeout_s)
 
 
-def upload(g: GroundLink, msgs: list, count: int | None = None, timeout_s: float = 1.5, retries: int = 5):
+_barrier_ids = iter(range(1, 1 << 62))
+
+
+def sync(g: GroundLink, timeout_s: float = 1.0, retries: int = 10) -> None:
+    """Read up to the vehicle's answer to a TIMESYNC of our own: what it sent before (a late answer to an earlier
+    exchange, e.g. a second MISSION_ACK for a COUNT we resent) is gone, and what follows answers what we send
+    next — the vehicle answers one ground station's datagrams in order, on loopback they arrive in order."""
+    for _ in range(retries):  # the request or its answer may be dropped by a full socket buffer: ask again
+        ts1 = next(_barrier_ids)
+        g.send(g.mav.timesync_encode(0, ts1))
+        if g.expect("TIMESYNC", timeout_s, where=lambda m: m.ts1 == ts1 and m.tc1 != 0) is not None:
+            return
+    pytest.fail("the vehicle answers no TIMESYNC")
+
+
+def _ours(msg) -> bool:
+    """Addressed to this ground station (255/190), not to the flood's (250) or another's."""
+    return getattr(msg, "target_system", 255) == 255
+
+
+def upload(g: GroundLink, msgs: list, count: int | None = None, timeout_s: float = 1.5, retries: int = 5,
+           attempts: int = 3):
     """The ground side of an upload with the spec's retries: COUNT (resent until answered), then answer each
-    request in kind (the vehicle re-requests what it misses); returns the MISSION_ACK (or None)."""
+    request in kind (the vehicle re-requests what it misses); returns the MISSION_ACK (or None). Each answer is
+    matched to its request: a barrier first (:func:`sync`), and only messages addressed to us. An upload the
+    vehicle cancelled (OPERATION_CANCELLED: our items were lost more often than it re-requests, as under a
+    flood that fills its socket buffer) is started again, up to ``attempts`` times."""
+    for _ in range(attempts):
+        ack = _upload_once(g, msgs, count, timeout_s, retries)
+        if ack is None or ack.type != MissionResult.OPERATION_CANCELLED:
+            return ack
+    return ack
+
+
+def _upload_once(g: GroundLink, msgs: list, count: int | None, timeout_s: float, retries: int):
     kinds = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
-    while g.receive(0.0):  # answers to an earlier exchange (e.g. of a resent COUNT) are not this one's
-        pass
+    sync(g)
     for _ in range(retries):
         g.send(g.mav.mission_count_encode(1, 1, len(msgs) if count is None else count, 0))
-        msg = g.expect(kinds, timeout_s)
+        msg = g.expect(kinds, timeout_s, where=_ours)
         if msg is not None:
             break
     while msg is not None and msg.get_type() != "MISSION_ACK":
         g.send(msgs[min(msg.seq, len(msgs) - 1)])
-        msg = g.expect(kinds, timeout_s)
+        msg = g.expect(kinds, timeout_s, where=_ours)
     return msg
 
 
 def download(g: GroundLink, int_form: bool = True) -> list:
-    g.send(g.mav.mission_request_list_encode(1, 1, 0))
-    count = g.expect("MISSION_COUNT", 2.0)
-    assert count is not None
+    sync(g)
+    for _ in range(5):  # the spec's retries
+        g.send(g.mav.mission_request_list_encode(1, 1, 0))
+        count = g.expect("MISSION_COUNT", 2.0, where=_ours)
+        if count is not None:
+            break
+    assert count is not None, "no MISSION_COUNT"
     out = []
     for seq in range(count.count):
         request = g.mav.mission_request_int_encode if int_form else g.mav.mission_request_encode
         for _ in range(5):  # the spec's retries (the vehicle may be busy with a flood)
             g.send(request(1, 1, seq, 0))
-            msg = g.expect("MISSION_ITEM_INT" if int_form else "MISSION_ITEM", 0.5, where=lambda m: m.seq == seq)
+            msg = g.expect("MISSION_ITEM_INT" if int_form else "MISSION_ITEM", 0.5,
+                           where=lambda m: m.seq == seq and _ours(m))
             if msg is not None:
                 break
         assert msg is not None, f"no item {seq}"
@@ -189,10 +227,10 @@ def _param(g: GroundLink, name: str, value: float, ptype: int):
 
 
 def test_bad_input_during_a_flight_changes_nothing(tmp_path):
-    """Real time: hover at 3 m; then malformed missions, invalid parameter writes and a command/request/garbage
+    """Real time (paced lockstep): hover at 3 m; then malformed missions, invalid parameter writes and a command/request/garbage
     flood. Every malformed upload is refused with its MAV_MISSION_RESULT and the old mission stays; every invalid
     write is echoed with the value kept; the hover holds; the loop's figures are printed."""
-    flight, port = start_vehicle(tmp_path, realtime=True, duration_s=16.0)
+    flight, port = start_vehicle(tmp_path, paced=True, duration_s=16.0)
     address = ("127.0.0.1", port)
     g = GroundLink(address)
     stop, sent = threading.Event(), [0]

@@ -111,7 +111,16 @@ def write_columns(path: Path, cols: dict[str, np.ndarray]) -> None:
         return
     names = list(cols)
     data = np.column_stack([np.asarray(cols[n], dtype=float) for n in names])
-    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.9g")  # .gz: gzip
+    # the text numpy.savetxt(fmt="%.9g", delimiter=",") writes, formatted in one pass (~2x faster)
+    row = ",".join(["%.9g"] * len(names)) + "\n"
+    text = ",".join(names) + "\n" + (row * len(data)) % tuple(data.ravel().tolist())
+    if path.name.endswith(".gz"):
+        import gzip
+
+        with gzip.open(path, "wt", encoding="latin1", newline="") as fh:
+            fh.write(text)
+    else:
+        path.write_bytes(text.encode("latin1"))
 
 
 def fly_once(args, controller: str, seed: int, out_dir: Path, progress=None,
@@ -235,7 +244,8 @@ def run(args) -> int:
     meta = PlotMeta(seed=seeds[0], seeds=tuple(seeds), mean_wind_ned_mps=plant_cfg.wind.mean_ned_mps,
                     note="" if args.inprocess else "two processes, MAVLink lockstep")
     # the drawing processes load matplotlib and pre-draw their figures while a single flight flies
-    workers = PlotWorkers() if not args.no_plots and single else None
+    ticks = int(round(args.duration * plant_cfg.sim.control_rate_hz))
+    workers = PlotWorkers(predraw=(controllers, meta, ticks)) if not args.no_plots and single else None
     try:
         submit = None if workers is None else \
             (lambda rec: workers.submit({controllers[0]: rec}, out / "plots", meta))  # draw while logs are written

@@ -38,6 +38,7 @@ import math
 import multiprocessing
 import os
 import sys
+import threading
 import traceback
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -124,7 +125,7 @@ class FigureSpec:
 
     def layout_key(self) -> tuple:
         return (self.name, self.grid, self.projection, tuple(
-            (tuple((s.label is not None, s.z is None and band(s.x, s.y) is not None) for s in p.series),
+            (tuple((s.label is not None, s.z is None and len(s.x) > 2 * BAND_COLUMNS) for s in p.series),
              len(p.spans), p.legend, p.ncol) for p in self.panels))
 
 
@@ -545,7 +546,6 @@ class Canvas:
         _use_agg()
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
-        from matplotlib.lines import Line2D
         from matplotlib.collections import PolyCollection
         from matplotlib.ticker import MaxNLocator
 
@@ -575,19 +575,19 @@ class Canvas:
             lines, handles = [], []
             for s in panel.series:
                 if spec.projection == "3d":
-                    art = handle = ax.plot([], [], [], **s.style)[0]
-                elif band(s.x, s.y) is not None:  # a collection: relim() skips it, _limits adds its extent
-                    colour = s.style.get("color")  # outlined as thick as half the line: no gaps where it is thin
-                    art = PolyCollection([], linewidths=0.5 * s.style.get("lw", 1.0), facecolors=colour,
-                                         edgecolors=colour, alpha=s.style.get("alpha", 1.0),
-                                         zorder=s.style.get("zorder", 2))
-                    ax.add_collection(art, autolim=False)
-                    handle = Line2D([], [], **s.style)  # the legend shows it as the line it stands for
-                else:
-                    art = handle = ax.plot([], [], **s.style)[0]
+                    art = ax.plot([], [], [], **s.style)[0]
+                else:  # a long series gets a band too: drawn as a band or a line, whichever the data is (update)
+                    art = ax.plot([], [], **s.style)[0]
+                    if len(s.x) > 2 * BAND_COLUMNS:  # a collection: relim() skips it, _limits adds its extent
+                        colour = s.style.get("color")  # outlined as thick as half the line: no gaps where thin
+                        coll = PolyCollection([], linewidths=0.5 * s.style.get("lw", 1.0), facecolors=colour,
+                                              edgecolors=colour, alpha=s.style.get("alpha", 1.0),
+                                              zorder=s.style.get("zorder", 2))
+                        ax.add_collection(coll, autolim=False)
+                        art = (art, coll)
                 lines.append(art)
                 if s.label is not None:
-                    handles.append(handle)
+                    handles.append(art[0] if isinstance(art, tuple) else art)  # a band's legend: its line style
             self.lines.append(lines)
             self.spans.append([ax.axvspan(0.0, 1.0, color="0.88", zorder=0, lw=0) for _ in panel.spans])
             legend = None
@@ -613,13 +613,21 @@ class Canvas:
         self.paper.set_text(spec.paper)
         for ax, panel, lines, spans, legend, note in zip(self.axes, spec.panels, self.lines, self.spans,
                                                          self.legends, self.notes):
+            bands = []
             for line, s in zip(lines, panel.series):
                 if s.z is not None:
                     line.set_data_3d(s.x, s.y, s.z)
-                elif hasattr(line, "set_verts"):  # a band
-                    x, lo, hi = band(s.x, s.y)
-                    line.set_verts([np.column_stack([np.r_[x, x[::-1]], np.r_[hi, lo[::-1]]])])
+                    continue
+                line, coll = line if isinstance(line, tuple) else (line, None)
+                b = band(s.x, s.y) if coll is not None else None
+                if b is not None:  # a dense noise band: the band, and the line empty (its legend entry stays)
+                    x, lo, hi = b
+                    coll.set_verts([np.column_stack([np.r_[x, x[::-1]], np.r_[hi, lo[::-1]]])])
+                    line.set_data([], [])
+                    bands.append(s)
                 else:
+                    if coll is not None:
+                        coll.set_verts([])
                     line.set_data(*envelope(s.x, s.y))
             for rect, (lo, hi) in zip(spans, panel.spans):
                 rect.set_x(lo)
@@ -638,17 +646,16 @@ class Canvas:
             if spec.projection == "3d":
                 self._limits_3d(ax, panel)
             else:
-                self._limits(ax, panel, lines)
+                self._limits(ax, panel, bands)
         return self
 
     @staticmethod
-    def _limits(ax, panel: Panel, artists: list) -> None:
+    def _limits(ax, panel: Panel, bands: list[Series]) -> None:
         ax.relim()
-        for art, s in zip(artists, panel.series):
-            if hasattr(art, "set_verts"):  # a band: its corners
-                finite = np.isfinite(s.y)
-                if finite.any():
-                    ax.update_datalim([[np.min(s.x), np.min(s.y[finite])], [np.max(s.x), np.max(s.y[finite])]])
+        for s in bands:  # a band: its corners
+            finite = np.isfinite(s.y)
+            if finite.any():
+                ax.update_datalim([[np.min(s.x), np.min(s.y[finite])], [np.max(s.x), np.max(s.y[finite])]])
         ax.set_autoscaley_on(True)
         ax.set_autoscalex_on(panel.xticks is None)
         ax.autoscale_view()
@@ -671,8 +678,13 @@ class Canvas:
         ax.view_init(elev=25, azim=-60)
 
     def save(self, path: str | Path) -> Path:
-        """PNG at a fast zlib level: drawing, not compressing, is what a reader waits for."""
-        self.fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
+        """PNG, RGB (the figure is opaque: half the bytes of RGBA to filter and deflate) at a fast zlib level:
+        drawing, not compressing, is what a reader waits for."""
+        from PIL import Image
+
+        self.fig.canvas.draw()
+        rgb = np.asarray(self.fig.canvas.buffer_rgba())[..., :3]
+        Image.fromarray(rgb).save(path, format="png", compress_level=1, dpi=(DPI, DPI))
         return Path(path)
 
     def draw(self) -> None:
@@ -716,9 +728,53 @@ def _warm_up() -> None:
     fig.canvas.draw()
 
 
-def _serve(conn, names: Sequence[str]) -> None:
+def sample_record(n: int, rate_hz: float = 100.0) -> FlightRecord:
+    """A flight-shaped record of ``n`` ticks (eq 78's climb, circle and yaw ramp, a noisy vehicle in gusts,
+    roughly the paper flight's ranges) on which a worker builds and draws its figures before the real record
+    arrives: axes, ticks and text layouts exist then, and the real drawing reuses them. Deterministic (a
+    warm-up, never drawn to a file)."""
+    rng = np.random.default_rng(0)
+    t = np.arange(n) / rate_hz
+    noise = lambda scale, k=3: scale * rng.standard_normal((n, k))
+    w = 2.0 * math.pi / 30.0
+    ref = np.column_stack([-10.0 / 3.0 * (1.0 - np.cos(w * t)), 10.0 / 3.0 * np.sin(w * t),
+                           -2.0 - 5.0 * np.clip(t / 10.0, 0.0, 1.0)])
+    true = ref + 0.01 * np.sin(np.outer(t, (0.7, 0.9, 1.1)))
+    disturbance = np.array([-0.6, 1.4, 2.7]) + np.sin(np.outer(t, (0.3, 0.5, 0.2))) + noise(0.3)
+    euler_ref = np.column_stack([0.2 * np.sin(w * t), 0.2 * np.cos(w * t), 16.5 * t / max(t[-1], 1.0)])
+    euler_true = euler_ref + noise(0.003)
+    euler_true[:, 2] = (euler_true[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+    gains = np.outer(np.clip(t / 20.0, 0.0, 1.0), (1.3, 2.9, 0.9, 0.2, 0.35, 0.6)) + 0.01
+    return FlightRecord(
+        t_s=t, position_true=true, position_ref=ref, position_est=true + noise(0.003),
+        position_meas=true + 0.005 + noise(0.005), disturbance_true=disturbance,
+        disturbance_est=np.column_stack([moving_mean(disturbance[:, i], 25) for i in range(3)]),
+        thrust_n=22.0 + noise(0.4, 1)[:, 0],
+        torque_nm=noise(1.0) * (0.3, 0.35, 0.01), euler_true=euler_true, euler_est=euler_true + noise(0.001),
+        euler_ref=euler_ref, gain_k1=gains, sigma=noise(0.02, 6), motor_speeds_rad_s=636.0 + noise(43.0, 4),
+        wind_ned_mps=np.array([-6.0, 10.6, 5.5]) + noise(0.7))
+
+
+def _predraw(conn, names: Sequence[str], predraw) -> None:
+    """Build and draw ``names`` on a :func:`sample_record` (``predraw``: labels, meta, ticks) until a request
+    arrives: what is left is drawn from scratch, nothing waits for this."""
+    labels, meta, n = predraw
+    records = {label: sample_record(n) for label in labels}
+    for name in names:
+        if conn.poll():
+            return
+        spec = build(name, records, meta)
+        canvas = _CANVASES[name] = Canvas(spec)
+        if conn.poll():
+            return
+        canvas.update(spec).draw()
+
+
+def _serve(conn, names: Sequence[str], predraw=None) -> None:
     """Draw ``names`` for every ("plot", records, meta, out_dir, extra) received, answering ("done", path) per
-    file and ("end", None) per request; ("stop",) or a closed pipe ends it."""
+    file and ("end", None) per request; ("stop",) or a closed pipe ends it. ``predraw``: see :func:`_predraw`."""
+    if predraw is not None:
+        _predraw(conn, names, predraw)
     while True:
         try:
             msg = conn.recv()
@@ -737,7 +793,7 @@ def _serve(conn, names: Sequence[str]) -> None:
             conn.send(("error", traceback.format_exc()))
 
 
-def _worker(shares: list, fork: bool) -> None:
+def _worker(shares: list, fork: bool, predraw=None) -> None:
     """A drawing process: warms matplotlib up, then (``fork``) forks one process per further (pipe, names)
     share — they inherit the loaded matplotlib, so it is imported once — and serves the first share itself."""
     _warm_up()
@@ -749,12 +805,12 @@ def _worker(shares: list, fork: bool) -> None:
                 for j, (other, _) in enumerate(shares):
                     if j != k:
                         other.close()
-                _serve(conn, names)
+                _serve(conn, names, predraw)
                 os._exit(0)
             children.append(pid)
         for conn, _ in shares[1:]:
             conn.close()
-    _serve(*shares[0])
+    _serve(*shares[0], predraw)
     for pid in children:
         os.waitpid(pid, 0)
 
@@ -770,10 +826,12 @@ class PlotWorkers:
 
     ``with PlotWorkers() as w: ...fly...; w.submit(records, out_dir, meta); ...; paths = w.collect()``
     (or ``w.plot(...)``, both at once). ``processes=0`` draws in this process, in :meth:`collect`. On Linux one process loads matplotlib and forks the others (imported once); elsewhere each is
-    spawned and loads it.
+    spawned and loads it. ``predraw=(labels, meta, ticks)`` (the flight to come): while waiting, each process
+    builds and draws its figures on a :func:`sample_record`, so that the real drawing only redraws them.
     """
 
-    def __init__(self, processes: int | None = None) -> None:
+    def __init__(self, processes: int | None = None,
+                 predraw: tuple[Sequence[str], PlotMeta, int] | None = None) -> None:
         self.processes = default_processes() if processes is None else max(0, int(processes))
         self.shares = [tuple(FIGURES)] if self.processes <= 1 else \
             [tuple(n for i, share in enumerate(SHARES) if i % self.processes == k for n in share)
@@ -781,6 +839,7 @@ class PlotWorkers:
         self._conns: list = []
         self._procs: list = []
         self._job: tuple = ()
+        self._senders: list = []
         self.submitted = 0  # figures of the last submit()
         if not self.processes:
             return
@@ -791,7 +850,7 @@ class PlotWorkers:
         children = [child for _, child in pipes]
         groups = [list(zip(children, self.shares))] if fork else [[pair] for pair in zip(children, self.shares)]
         for group in groups:
-            proc = ctx.Process(target=_worker, args=(group, fork), daemon=True)
+            proc = ctx.Process(target=_worker, args=(group, fork, predraw), daemon=True)
             proc.start()
             self._procs.append(proc)
         for child in children:
@@ -806,13 +865,20 @@ class PlotWorkers:
         extra = [(rmse_by_seed, (seed_runs, meta), "rmse_by_seed.png")] if seed_runs else []
         self._job = (records, out, meta, extra)
         self.submitted = len(FIGURES) + len(extra)
-        for i, conn in enumerate(self._conns):
-            conn.send(("plot", records, meta, out, extra if i == len(self._conns) - 1 else []))
+        # sent from threads: a worker still drawing its sample figure reads the pipe only when that is done,
+        # and the caller need not wait for it
+        self._senders = [threading.Thread(target=conn.send, daemon=True,
+                                          args=(("plot", records, meta, out, extra if i == len(self._conns) - 1
+                                                 else []),)) for i, conn in enumerate(self._conns)]
+        for sender in self._senders:
+            sender.start()
 
     def collect(self, on_done: Callable[[Path], None] | None = None) -> list[Path]:
         """The paths of the submitted figures, in :data:`FIGURES` order, once all are written; ``on_done(path)``
         is called as each file is written."""
         records, out, meta, extra = self._job
+        for sender in self._senders:
+            sender.join()
         paths: list[Path] = []
 
         def done(path) -> None:

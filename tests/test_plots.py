@@ -98,6 +98,34 @@ def test_a_reused_figure_draws_the_same_pixels_as_a_fresh_one(record, tmp_path):
     assert np.array_equal(_pixels(reused), _pixels(fresh))
 
 
+def test_a_figure_predrawn_on_the_sample_record_draws_the_real_one_as_a_fresh_one(record, tmp_path):
+    import multiprocessing
+
+    meta = plots.PlotMeta(seed=0, mean_wind_ned_mps=(-8.0, 10.0, 6.0))
+    names = ["controls", "disturbance"]  # noise bands on both data, lines and bands on the sample
+    idle, _ = multiprocessing.Pipe()  # no request arrives: every figure is pre-drawn
+    plots._CANVASES.clear()
+    plots._predraw(idle, names, (["fxteso-asmc"], meta, len(record)))
+    built = {n: plots._CANVASES[n] for n in names}
+    (tmp_path / "reused").mkdir(), (tmp_path / "fresh").mkdir()
+    reused = [plots.draw(n, {"fxteso-asmc": record}, meta, tmp_path / "reused") for n in names]
+    assert all(plots._CANVASES[n] is built[n] for n in names)  # the sample's figures were reused
+    plots._CANVASES.clear()
+    fresh = [plots.draw(n, {"fxteso-asmc": record}, meta, tmp_path / "fresh") for n in names]
+    for a, b in zip(reused, fresh):
+        assert np.array_equal(_pixels(a), _pixels(b)), a.name
+    # a long series drawn as a noise band on one record and as a line on the next, on the same figure
+    noisy = plots.sample_record(6000)
+    calm = dataclasses.replace(noisy, thrust_n=20.0 + np.sin(noisy.t_s), torque_nm=0.1 * np.cos(noisy.t_s)[:, None]
+                               * np.ones(3))
+    assert plots.band(noisy.t_s, noisy.thrust_n) is not None and plots.band(calm.t_s, calm.thrust_n) is None
+    plots.draw("controls", {"fxteso-asmc": noisy}, meta, tmp_path / "reused")
+    reused = plots.draw("controls", {"fxteso-asmc": calm}, meta, tmp_path / "reused")
+    plots._CANVASES.clear()
+    assert np.array_equal(_pixels(reused), _pixels(plots.draw("controls", {"fxteso-asmc": calm}, meta,
+                                                               tmp_path / "fresh")))
+
+
 def test_a_dense_noise_band_is_drawn_as_the_band_a_dense_line_fills():
     t = np.arange(6000) * 0.01
     noisy = np.random.default_rng(2).normal(size=t.size)

@@ -37,9 +37,11 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import struct
 import sys
 import threading
 import traceback
+import zlib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Sequence
@@ -678,17 +680,32 @@ class Canvas:
         ax.view_init(elev=25, azim=-60)
 
     def save(self, path: str | Path) -> Path:
-        """PNG, RGB (the figure is opaque: half the bytes of RGBA to filter and deflate) at a fast zlib level:
-        drawing, not compressing, is what a reader waits for."""
-        from PIL import Image
-
+        """Draw and write the PNG (:func:`write_png`)."""
         self.fig.canvas.draw()
-        rgb = np.asarray(self.fig.canvas.buffer_rgba())[..., :3]
-        Image.fromarray(rgb).save(path, format="png", compress_level=1, dpi=(DPI, DPI))
-        return Path(path)
+        return write_png(path, np.asarray(self.fig.canvas.buffer_rgba())[..., :3], DPI)
 
     def draw(self) -> None:
         self.fig.canvas.draw()
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def write_png(path: str | Path, rgb: np.ndarray, dpi: float) -> Path:
+    """An (H, W, 3) uint8 image as an 8-bit RGB PNG, rows unfiltered, deflated at level 1: a figure is mostly
+    flat colour, which deflate packs as well as PNG's adaptive filters do (Pillow's way), in under half the
+    time — drawing, not compressing, is what a reader waits for."""
+    h, w, _ = rgb.shape
+    rows = np.zeros((h, 3 * w + 1), np.uint8)  # filter byte 0 (none), then the row
+    rows[:, 1:] = rgb.reshape(h, 3 * w)
+    ppm = int(round(dpi / 0.0254))
+    data = b"".join([b"\x89PNG\r\n\x1a\n",
+                     _png_chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)),
+                     _png_chunk(b"pHYs", struct.pack(">IIB", ppm, ppm, 1)),
+                     _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), 1)), _png_chunk(b"IEND", b"")])
+    Path(path).write_bytes(data)
+    return Path(path)
 
 
 _CANVASES: dict[str, Canvas] = {}  # this process's built figures, by name (kept for the next draw)
@@ -755,26 +772,54 @@ def sample_record(n: int, rate_hz: float = 100.0) -> FlightRecord:
         wind_ned_mps=np.array([-6.0, 10.6, 5.5]) + noise(0.7))
 
 
-def _predraw(conn, names: Sequence[str], predraw) -> None:
+def _predraw(conn, names: Sequence[str], predraw, turns=None, k: int = 0) -> None:
     """Build and draw ``names`` on a :func:`sample_record` (``predraw``: labels, meta, ticks) until a request
-    arrives: what is left is drawn from scratch, nothing waits for this."""
+    arrives: what is left is drawn from scratch, nothing waits for this. ``turns`` (shared by the workers:
+    [whose turn, then a finished flag per worker]; this is worker ``k``) lets them pre-draw one figure at a
+    time in turn: the flight keeps a core to itself, and each worker gets its first figures ready."""
     labels, meta, n = predraw
     records = {label: sample_record(n) for label in labels}
-    for name in names:
-        if conn.poll():
-            return
-        spec = build(name, records, meta)
-        canvas = _CANVASES[name] = Canvas(spec)
-        if conn.poll():
-            return
-        canvas.update(spec).draw()
+    try:
+        for name in names:
+            while turns is not None and not _my_turn(turns, k):
+                if conn.poll(0.01):
+                    return
+            if conn.poll():
+                return
+            spec = build(name, records, meta)
+            canvas = _CANVASES[name] = Canvas(spec)
+            if not conn.poll():
+                canvas.update(spec).draw()
+            if turns is not None:
+                _pass_turn(turns, k)
+    finally:
+        if turns is not None:
+            with turns.get_lock():
+                turns[1 + k] = 1
+                if turns[0] == k:
+                    _pass_turn(turns, k)
 
 
-def _serve(conn, names: Sequence[str], predraw=None) -> None:
+def _my_turn(turns, k: int) -> bool:
+    with turns.get_lock():
+        return turns[0] == k
+
+
+def _pass_turn(turns, k: int) -> None:
+    """The turn to the next worker still pre-drawing (back to ``k`` if none is)."""
+    with turns.get_lock():
+        p = len(turns) - 1
+        nxt = (k + 1) % p
+        while nxt != k and turns[1 + nxt]:
+            nxt = (nxt + 1) % p
+        turns[0] = nxt
+
+
+def _serve(conn, names: Sequence[str], predraw=None, turns=None, k: int = 0) -> None:
     """Draw ``names`` for every ("plot", records, meta, out_dir, extra) received, answering ("done", path) per
     file and ("end", None) per request; ("stop",) or a closed pipe ends it. ``predraw``: see :func:`_predraw`."""
     if predraw is not None:
-        _predraw(conn, names, predraw)
+        _predraw(conn, names, predraw, turns, k)
     while True:
         try:
             msg = conn.recv()
@@ -793,7 +838,7 @@ def _serve(conn, names: Sequence[str], predraw=None) -> None:
             conn.send(("error", traceback.format_exc()))
 
 
-def _worker(shares: list, fork: bool, predraw=None) -> None:
+def _worker(shares: list, fork: bool, predraw=None, turns=None, first: int = 0) -> None:
     """A drawing process: warms matplotlib up, then (``fork``) forks one process per further (pipe, names)
     share — they inherit the loaded matplotlib, so it is imported once — and serves the first share itself."""
     _warm_up()
@@ -805,12 +850,12 @@ def _worker(shares: list, fork: bool, predraw=None) -> None:
                 for j, (other, _) in enumerate(shares):
                     if j != k:
                         other.close()
-                _serve(conn, names, predraw)
+                _serve(conn, names, predraw, turns, first + k)
                 os._exit(0)
             children.append(pid)
         for conn, _ in shares[1:]:
             conn.close()
-    _serve(*shares[0], predraw)
+    _serve(*shares[0], predraw, turns, first)
     for pid in children:
         os.waitpid(pid, 0)
 
@@ -826,8 +871,9 @@ class PlotWorkers:
 
     ``with PlotWorkers() as w: ...fly...; w.submit(records, out_dir, meta); ...; paths = w.collect()``
     (or ``w.plot(...)``, both at once). ``processes=0`` draws in this process, in :meth:`collect`. On Linux one process loads matplotlib and forks the others (imported once); elsewhere each is
-    spawned and loads it. ``predraw=(labels, meta, ticks)`` (the flight to come): while waiting, each process
-    builds and draws its figures on a :func:`sample_record`, so that the real drawing only redraws them.
+    spawned and loads it. ``predraw=(labels, meta, ticks)`` (the flight to come): while waiting, the processes
+    build and draw their figures on a :func:`sample_record`, one process at a time (the flight keeps the other
+    core), so that the real drawing only redraws them.
     """
 
     def __init__(self, processes: int | None = None,
@@ -846,11 +892,12 @@ class PlotWorkers:
         fork = sys.platform.startswith("linux")
         ctx = multiprocessing.get_context("fork" if fork else "spawn")
         pipes = [ctx.Pipe() for _ in self.shares]
+        turns = ctx.Array("i", 1 + len(self.shares)) if predraw is not None else None  # see _predraw
         self._conns = [parent for parent, _ in pipes]
         children = [child for _, child in pipes]
         groups = [list(zip(children, self.shares))] if fork else [[pair] for pair in zip(children, self.shares)]
         for group in groups:
-            proc = ctx.Process(target=_worker, args=(group, fork, predraw), daemon=True)
+            proc = ctx.Process(target=_worker, args=(group, fork, predraw, turns, len(self._procs)), daemon=True)
             proc.start()
             self._procs.append(proc)
         for child in children:

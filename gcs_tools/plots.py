@@ -25,11 +25,16 @@ only); :class:`Canvas` turns a spec into a matplotlib figure, and takes the next
 without being rebuilt (:func:`render` keeps one per figure name in each process).
 
 Speed (``sitl fly`` draws nine figures after a flight of about a second): :class:`PlotWorkers` are started
-before the flight, load matplotlib while it flies and then draw their share of the figures in parallel;
-layouts are fixed (no tight_layout pass); long series are drawn as a min/max envelope per pixel column
+before the flight, load matplotlib while it flies and build their figures and ticks on a
+:func:`sample_record` (one worker at a time, so the flight keeps a core), so that when the record arrives
+each process only draws its share of the figures in parallel (axes and ticks exist: a third less work);
+layouts are fixed (no tight_layout pass) and do not depend on the data (a long series has both a line and
+a band; the data picks one); long series are drawn as a min/max envelope per pixel column
 (:func:`envelope`), and a dense noise band as one filled band (:func:`band`) instead of thousands of
-zigzags; PNGs are written at zlib level 1. What remains is matplotlib's own cost per axes (ticks, labels,
-frame: ~20 ms on an idle core, ~45 ms on a busy one), which is why related signals share a panel (29 axes).
+zigzags; PNGs are written unfiltered at zlib level 1 (:func:`write_png`). What remains is matplotlib's own
+cost per axes and per string (ticks, labels, frame; a text layout is ~1 ms in matplotlib 3.11), which is
+why related signals share a panel (29 axes). Profile: ``python -m cProfile`` of :func:`draw` per figure;
+``python -m benchmarks.mainjob`` times the whole job.
 """
 
 from __future__ import annotations
@@ -62,6 +67,7 @@ STEADY_AFTER_S = 10.0  # after the take-off climb and the start of the circle (e
 SMOOTH_S = 0.5
 AXIS_NAMES = ("north x", "east y", "altitude −z")
 NICE_STEPS = (1, 2, 2.5, 5, 10)
+PREDRAW_TICKS = 9  # tick objects per axis made before the data arrives (MaxNLocator(7) gives up to 9)
 
 
 @dataclass(frozen=True)
@@ -773,8 +779,10 @@ def sample_record(n: int, rate_hz: float = 100.0) -> FlightRecord:
 
 
 def _predraw(conn, names: Sequence[str], predraw, turns=None, k: int = 0) -> None:
-    """Build and draw ``names`` on a :func:`sample_record` (``predraw``: labels, meta, ticks) until a request
-    arrives: what is left is drawn from scratch, nothing waits for this. ``turns`` (shared by the workers:
+    """Build the figures ``names`` on a :func:`sample_record` (``predraw``: labels, meta, ticks), with their
+    tick objects, until a request arrives: what is left is built then, nothing waits for this. Building and
+    ticks are ~35 % of a figure's first draw, and the real drawing reuses them; drawing the sample too would
+    save little more for a lot of CPU. ``turns`` (shared by the workers:
     [whose turn, then a finished flag per worker]; this is worker ``k``) lets them pre-draw one figure at a
     time in turn: the flight keeps a core to itself, and each worker gets its first figures ready."""
     labels, meta, n = predraw
@@ -786,10 +794,10 @@ def _predraw(conn, names: Sequence[str], predraw, turns=None, k: int = 0) -> Non
                     return
             if conn.poll():
                 return
-            spec = build(name, records, meta)
-            canvas = _CANVASES[name] = Canvas(spec)
-            if not conn.poll():
-                canvas.update(spec).draw()
+            canvas = _CANVASES[name] = Canvas(build(name, records, meta))
+            for ax in canvas.axes:  # the ticks a draw would make (not the drawing itself: that is wasted work)
+                ax.xaxis.get_major_ticks(PREDRAW_TICKS)
+                ax.yaxis.get_major_ticks(PREDRAW_TICKS)
             if turns is not None:
                 _pass_turn(turns, k)
     finally:
@@ -872,8 +880,8 @@ class PlotWorkers:
     ``with PlotWorkers() as w: ...fly...; w.submit(records, out_dir, meta); ...; paths = w.collect()``
     (or ``w.plot(...)``, both at once). ``processes=0`` draws in this process, in :meth:`collect`. On Linux one process loads matplotlib and forks the others (imported once); elsewhere each is
     spawned and loads it. ``predraw=(labels, meta, ticks)`` (the flight to come): while waiting, the processes
-    build and draw their figures on a :func:`sample_record`, one process at a time (the flight keeps the other
-    core), so that the real drawing only redraws them.
+    build their figures and ticks on a :func:`sample_record`, one process at a time (the flight keeps the
+    other core), so that the real drawing reuses them (:func:`_predraw`).
     """
 
     def __init__(self, processes: int | None = None,
@@ -991,4 +999,4 @@ def plot_flights(records: dict[str, FlightRecord], out_dir: str | Path, meta: Pl
 
 __all__ = ["FIGURES", "FigureSpec", "Panel", "Series", "PlotMeta", "PlotWorkers", "Canvas", "plot_flights",
            "rmse_by_seed", "build", "draw", "render", "envelope", "band", "moving_mean", "unwrap_yaw", "robust_ylim",
-           "default_processes"]
+           "default_processes", "sample_record", "write_png"]

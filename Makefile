@@ -21,7 +21,8 @@ $(MAVSDK3): $(STAMP)
 	$(BIN)/pip install --quiet --target $(VENV)/mavsdk3 'mavsdk==$(MAVSDK_EXAMPLES)'
 	touch $(MAVSDK3)
 
-# MAVProxy for tests/test_signing.py (its `signing` module), without its GUI dependencies (wxPython, OpenCV, VTK)
+# MAVProxy for tests/test_signing.py (its `signing` module) and tests/test_px4_interface.py (integer parameters,
+# modes), without its GUI dependencies (wxPython, OpenCV, VTK)
 MAVPROXY_VERSION := 1.8.75
 MAVPROXY := $(VENV)/mavproxy/.installed-$(MAVPROXY_VERSION)
 $(MAVPROXY): $(STAMP)

@@ -384,6 +384,7 @@ class GcsRates:
     system_time_hz: float = 1.0
     wind_cov_hz: float = 2.0
     mission_current_hz: float = 1.0
+    highres_imu_hz: float = 0.0  # off unless asked for (MAVSDK's set_rate_imu: SET_MESSAGE_INTERVAL 105)
 
     def validate(self) -> None:
         for f in fields(self):
@@ -393,11 +394,17 @@ class GcsRates:
               self.heartbeat_hz)
 
 
+#: ``gcs.profile`` values: the interface the GCS link presents (autopilot.mavlink.profile).
+GCS_PROFILES = ("px4", "generic")
+
+
 @dataclass(frozen=True)
 class GcsParams:
     """Ground-station link (autopilot/mavlink/gcs.py): one UDP socket, PX4 SITL's ports by default."""
 
     enabled: bool = True
+    profile: str = "px4"  # px4: PX4's MAVLink interface emulated (docs/px4-interface.md); generic: today's
+    system_id: int = 1  # the vehicle's MAVLink sysid on every link, MAV_SYS_ID (sitl up --vehicles N: 1..N)
     listen_host: str = "127.0.0.1"  # loopback unless configured (compose: 0.0.0.0); docs/security.md
     listen_port: int = 18570  # PX4 SITL's GCS-link port; 0 = any free port; in use: any free port, warned
     outputs: tuple[str, ...] = ("127.0.0.1:14550", "127.0.0.1:14540")  # QGroundControl, MAVSDK/APIs
@@ -411,6 +418,9 @@ class GcsParams:
     rates: GcsRates = field(default_factory=GcsRates)
 
     def validate(self) -> None:
+        check(self.profile in GCS_PROFILES, "profile", f"must be one of {', '.join(GCS_PROFILES)}", self.profile)
+        check(1 <= self.system_id <= 254, "system_id", "must be in [1, 254] (0 is broadcast, 255 the GCS's)",
+              self.system_id)
         check(0 <= self.listen_port < 65536, "listen_port", "must be a UDP port (0 = any free port)",
               self.listen_port)
         for i, out in enumerate(self.outputs):

@@ -326,7 +326,7 @@ def test_flight_critical_parameter_writes_are_refused_over_mavlink_while_armed(a
         assert any("NOM_MASS: refused while armed" in m.text for m in got if m.get_type() == "STATUSTEXT")
         assert decode_value(set_param(g, "COM_PARAM_ARMED", 1, INT32).param_value, INT32) == 0
         assert decode_value(set_param(g, "NAV_DLL_ACT", 0, INT32).param_value, INT32) == 2
-        assert set_param(g, "COM_DL_LOSS_T", 300.0).param_value == pytest.approx(10.0)
+        assert decode_value(set_param(g, "COM_DL_LOSS_T", 300, INT32).param_value, INT32) == 10  # PX4's INT32
         assert set_param(g, "ASMC_LAM_Z", 2.5).param_value == pytest.approx(2.5)  # a gain stays live
     finally:
         assert _command(g, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0) == M.MAV_RESULT_ACCEPTED

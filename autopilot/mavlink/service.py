@@ -25,19 +25,23 @@ SendFn = Callable[[mavlink2.MAVLink_message, "Peer | None"], None]
 SYSTEM_ID = 1  #: the autopilot's sysid
 COMPONENT_ID = 1  #: the autopilot's compid (MAVSDK and QGC treat only compid 1 as the autopilot)
 
-#: AUTOPILOT_VERSION.capabilities for what these services implement. Parameters use the bytewise
-#: encoding (INT32 bits carried in the float field), as PX4 and MAVSDK's non-ArduPilot path expect.
-#: MISSION_FENCE / MISSION_RALLY: the mission service stores geofence and rally plans (QGroundControl then
-#: downloads them on connect and offers its GeoFence and Rally editors).
+#: AUTOPILOT_VERSION.capabilities: the one place that says what these services implement (both profiles);
+#: a feature adds its bit here when it lands. Parameters use the bytewise encoding (INT32 bits carried in the
+#: float field), as PX4 and MAVSDK's non-ArduPilot path expect; offboard setpoints (SetpointService) take
+#: SET_POSITION_TARGET_LOCAL_NED, _GLOBAL_INT and SET_ATTITUDE_TARGET; MISSION_FENCE / MISSION_RALLY: the mission
+#: service stores geofence and rally plans (QGroundControl then downloads them on connect and offers its GeoFence
+#: and Rally editors). No FTP: every FILE_TRANSFER_PROTOCOL is NAKed.
 PROTOCOL_CAPABILITIES = (mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                         | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                         # (fence helper; px4a's capability table takes these two when both merge)
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
                          | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-                         | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+                         | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 
 
 class Service(Protocol):

@@ -25,11 +25,16 @@ only); :class:`Canvas` turns a spec into a matplotlib figure, and takes the next
 without being rebuilt (:func:`render` keeps one per figure name in each process).
 
 Speed (``sitl fly`` draws nine figures after a flight of about a second): :class:`PlotWorkers` are started
-before the flight, load matplotlib while it flies and then draw their share of the figures in parallel;
-layouts are fixed (no tight_layout pass); long series are drawn as a min/max envelope per pixel column
+before the flight, load matplotlib while it flies and build their figures and ticks on a
+:func:`sample_record` (one worker at a time, so the flight keeps a core), so that when the record arrives
+each process only draws its share of the figures in parallel (axes and ticks exist: a third less work);
+layouts are fixed (no tight_layout pass) and do not depend on the data (a long series has both a line and
+a band; the data picks one); long series are drawn as a min/max envelope per pixel column
 (:func:`envelope`), and a dense noise band as one filled band (:func:`band`) instead of thousands of
-zigzags; PNGs are written at zlib level 1. What remains is matplotlib's own cost per axes (ticks, labels,
-frame: ~20 ms on an idle core, ~45 ms on a busy one), which is why related signals share a panel (29 axes).
+zigzags; PNGs are written unfiltered at zlib level 1 (:func:`write_png`). What remains is matplotlib's own
+cost per axes and per string (ticks, labels, frame; a text layout is ~1 ms in matplotlib 3.11), which is
+why related signals share a panel (29 axes). Profile: ``python -m cProfile`` of :func:`draw` per figure;
+``python -m benchmarks.mainjob`` times the whole job.
 """
 
 from __future__ import annotations
@@ -37,8 +42,11 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import struct
 import sys
+import threading
 import traceback
+import zlib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Sequence
@@ -59,6 +67,7 @@ STEADY_AFTER_S = 10.0  # after the take-off climb and the start of the circle (e
 SMOOTH_S = 0.5
 AXIS_NAMES = ("north x", "east y", "altitude −z")
 NICE_STEPS = (1, 2, 2.5, 5, 10)
+PREDRAW_TICKS = 9  # tick objects per axis made before the data arrives (MaxNLocator(7) gives up to 9)
 
 
 @dataclass(frozen=True)
@@ -124,7 +133,7 @@ class FigureSpec:
 
     def layout_key(self) -> tuple:
         return (self.name, self.grid, self.projection, tuple(
-            (tuple((s.label is not None, s.z is None and band(s.x, s.y) is not None) for s in p.series),
+            (tuple((s.label is not None, s.z is None and len(s.x) > 2 * BAND_COLUMNS) for s in p.series),
              len(p.spans), p.legend, p.ncol) for p in self.panels))
 
 
@@ -545,7 +554,6 @@ class Canvas:
         _use_agg()
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
-        from matplotlib.lines import Line2D
         from matplotlib.collections import PolyCollection
         from matplotlib.ticker import MaxNLocator
 
@@ -575,19 +583,19 @@ class Canvas:
             lines, handles = [], []
             for s in panel.series:
                 if spec.projection == "3d":
-                    art = handle = ax.plot([], [], [], **s.style)[0]
-                elif band(s.x, s.y) is not None:  # a collection: relim() skips it, _limits adds its extent
-                    colour = s.style.get("color")  # outlined as thick as half the line: no gaps where it is thin
-                    art = PolyCollection([], linewidths=0.5 * s.style.get("lw", 1.0), facecolors=colour,
-                                         edgecolors=colour, alpha=s.style.get("alpha", 1.0),
-                                         zorder=s.style.get("zorder", 2))
-                    ax.add_collection(art, autolim=False)
-                    handle = Line2D([], [], **s.style)  # the legend shows it as the line it stands for
-                else:
-                    art = handle = ax.plot([], [], **s.style)[0]
+                    art = ax.plot([], [], [], **s.style)[0]
+                else:  # a long series gets a band too: drawn as a band or a line, whichever the data is (update)
+                    art = ax.plot([], [], **s.style)[0]
+                    if len(s.x) > 2 * BAND_COLUMNS:  # a collection: relim() skips it, _limits adds its extent
+                        colour = s.style.get("color")  # outlined as thick as half the line: no gaps where thin
+                        coll = PolyCollection([], linewidths=0.5 * s.style.get("lw", 1.0), facecolors=colour,
+                                              edgecolors=colour, alpha=s.style.get("alpha", 1.0),
+                                              zorder=s.style.get("zorder", 2))
+                        ax.add_collection(coll, autolim=False)
+                        art = (art, coll)
                 lines.append(art)
                 if s.label is not None:
-                    handles.append(handle)
+                    handles.append(art[0] if isinstance(art, tuple) else art)  # a band's legend: its line style
             self.lines.append(lines)
             self.spans.append([ax.axvspan(0.0, 1.0, color="0.88", zorder=0, lw=0) for _ in panel.spans])
             legend = None
@@ -613,13 +621,21 @@ class Canvas:
         self.paper.set_text(spec.paper)
         for ax, panel, lines, spans, legend, note in zip(self.axes, spec.panels, self.lines, self.spans,
                                                          self.legends, self.notes):
+            bands = []
             for line, s in zip(lines, panel.series):
                 if s.z is not None:
                     line.set_data_3d(s.x, s.y, s.z)
-                elif hasattr(line, "set_verts"):  # a band
-                    x, lo, hi = band(s.x, s.y)
-                    line.set_verts([np.column_stack([np.r_[x, x[::-1]], np.r_[hi, lo[::-1]]])])
+                    continue
+                line, coll = line if isinstance(line, tuple) else (line, None)
+                b = band(s.x, s.y) if coll is not None else None
+                if b is not None:  # a dense noise band: the band, and the line empty (its legend entry stays)
+                    x, lo, hi = b
+                    coll.set_verts([np.column_stack([np.r_[x, x[::-1]], np.r_[hi, lo[::-1]]])])
+                    line.set_data([], [])
+                    bands.append(s)
                 else:
+                    if coll is not None:
+                        coll.set_verts([])
                     line.set_data(*envelope(s.x, s.y))
             for rect, (lo, hi) in zip(spans, panel.spans):
                 rect.set_x(lo)
@@ -638,17 +654,16 @@ class Canvas:
             if spec.projection == "3d":
                 self._limits_3d(ax, panel)
             else:
-                self._limits(ax, panel, lines)
+                self._limits(ax, panel, bands)
         return self
 
     @staticmethod
-    def _limits(ax, panel: Panel, artists: list) -> None:
+    def _limits(ax, panel: Panel, bands: list[Series]) -> None:
         ax.relim()
-        for art, s in zip(artists, panel.series):
-            if hasattr(art, "set_verts"):  # a band: its corners
-                finite = np.isfinite(s.y)
-                if finite.any():
-                    ax.update_datalim([[np.min(s.x), np.min(s.y[finite])], [np.max(s.x), np.max(s.y[finite])]])
+        for s in bands:  # a band: its corners
+            finite = np.isfinite(s.y)
+            if finite.any():
+                ax.update_datalim([[np.min(s.x), np.min(s.y[finite])], [np.max(s.x), np.max(s.y[finite])]])
         ax.set_autoscaley_on(True)
         ax.set_autoscalex_on(panel.xticks is None)
         ax.autoscale_view()
@@ -671,12 +686,32 @@ class Canvas:
         ax.view_init(elev=25, azim=-60)
 
     def save(self, path: str | Path) -> Path:
-        """PNG at a fast zlib level: drawing, not compressing, is what a reader waits for."""
-        self.fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
-        return Path(path)
+        """Draw and write the PNG (:func:`write_png`)."""
+        self.fig.canvas.draw()
+        return write_png(path, np.asarray(self.fig.canvas.buffer_rgba())[..., :3], DPI)
 
     def draw(self) -> None:
         self.fig.canvas.draw()
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def write_png(path: str | Path, rgb: np.ndarray, dpi: float) -> Path:
+    """An (H, W, 3) uint8 image as an 8-bit RGB PNG, rows unfiltered, deflated at level 1: a figure is mostly
+    flat colour, which deflate packs as well as PNG's adaptive filters do (Pillow's way), in under half the
+    time — drawing, not compressing, is what a reader waits for."""
+    h, w, _ = rgb.shape
+    rows = np.zeros((h, 3 * w + 1), np.uint8)  # filter byte 0 (none), then the row
+    rows[:, 1:] = rgb.reshape(h, 3 * w)
+    ppm = int(round(dpi / 0.0254))
+    data = b"".join([b"\x89PNG\r\n\x1a\n",
+                     _png_chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)),
+                     _png_chunk(b"pHYs", struct.pack(">IIB", ppm, ppm, 1)),
+                     _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), 1)), _png_chunk(b"IEND", b"")])
+    Path(path).write_bytes(data)
+    return Path(path)
 
 
 _CANVASES: dict[str, Canvas] = {}  # this process's built figures, by name (kept for the next draw)
@@ -716,9 +751,83 @@ def _warm_up() -> None:
     fig.canvas.draw()
 
 
-def _serve(conn, names: Sequence[str]) -> None:
+def sample_record(n: int, rate_hz: float = 100.0) -> FlightRecord:
+    """A flight-shaped record of ``n`` ticks (eq 78's climb, circle and yaw ramp, a noisy vehicle in gusts,
+    roughly the paper flight's ranges) on which a worker builds and draws its figures before the real record
+    arrives: axes, ticks and text layouts exist then, and the real drawing reuses them. Deterministic (a
+    warm-up, never drawn to a file)."""
+    rng = np.random.default_rng(0)
+    t = np.arange(n) / rate_hz
+    noise = lambda scale, k=3: scale * rng.standard_normal((n, k))
+    w = 2.0 * math.pi / 30.0
+    ref = np.column_stack([-10.0 / 3.0 * (1.0 - np.cos(w * t)), 10.0 / 3.0 * np.sin(w * t),
+                           -2.0 - 5.0 * np.clip(t / 10.0, 0.0, 1.0)])
+    true = ref + 0.01 * np.sin(np.outer(t, (0.7, 0.9, 1.1)))
+    disturbance = np.array([-0.6, 1.4, 2.7]) + np.sin(np.outer(t, (0.3, 0.5, 0.2))) + noise(0.3)
+    euler_ref = np.column_stack([0.2 * np.sin(w * t), 0.2 * np.cos(w * t), 16.5 * t / max(t[-1], 1.0)])
+    euler_true = euler_ref + noise(0.003)
+    euler_true[:, 2] = (euler_true[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+    gains = np.outer(np.clip(t / 20.0, 0.0, 1.0), (1.3, 2.9, 0.9, 0.2, 0.35, 0.6)) + 0.01
+    return FlightRecord(
+        t_s=t, position_true=true, position_ref=ref, position_est=true + noise(0.003),
+        position_meas=true + 0.005 + noise(0.005), disturbance_true=disturbance,
+        disturbance_est=np.column_stack([moving_mean(disturbance[:, i], 25) for i in range(3)]),
+        thrust_n=22.0 + noise(0.4, 1)[:, 0],
+        torque_nm=noise(1.0) * (0.3, 0.35, 0.01), euler_true=euler_true, euler_est=euler_true + noise(0.001),
+        euler_ref=euler_ref, gain_k1=gains, sigma=noise(0.02, 6), motor_speeds_rad_s=636.0 + noise(43.0, 4),
+        wind_ned_mps=np.array([-6.0, 10.6, 5.5]) + noise(0.7))
+
+
+def _predraw(conn, names: Sequence[str], predraw, turns=None, k: int = 0) -> None:
+    """Build the figures ``names`` on a :func:`sample_record` (``predraw``: labels, meta, ticks), with their
+    tick objects, until a request arrives: what is left is built then, nothing waits for this. Building and
+    ticks are ~35 % of a figure's first draw, and the real drawing reuses them; drawing the sample too would
+    save little more for a lot of CPU. ``turns`` (shared by the workers:
+    [whose turn, then a finished flag per worker]; this is worker ``k``) lets them pre-draw one figure at a
+    time in turn: the flight keeps a core to itself, and each worker gets its first figures ready."""
+    labels, meta, n = predraw
+    records = {label: sample_record(n) for label in labels}
+    try:
+        for name in names:
+            while turns is not None and not _my_turn(turns, k):
+                if conn.poll(0.01):
+                    return
+            if conn.poll():
+                return
+            canvas = _CANVASES[name] = Canvas(build(name, records, meta))
+            for ax in canvas.axes:  # the ticks a draw would make (not the drawing itself: that is wasted work)
+                ax.xaxis.get_major_ticks(PREDRAW_TICKS)
+                ax.yaxis.get_major_ticks(PREDRAW_TICKS)
+            if turns is not None:
+                _pass_turn(turns, k)
+    finally:
+        if turns is not None:
+            with turns.get_lock():
+                turns[1 + k] = 1
+                if turns[0] == k:
+                    _pass_turn(turns, k)
+
+
+def _my_turn(turns, k: int) -> bool:
+    with turns.get_lock():
+        return turns[0] == k
+
+
+def _pass_turn(turns, k: int) -> None:
+    """The turn to the next worker still pre-drawing (back to ``k`` if none is)."""
+    with turns.get_lock():
+        p = len(turns) - 1
+        nxt = (k + 1) % p
+        while nxt != k and turns[1 + nxt]:
+            nxt = (nxt + 1) % p
+        turns[0] = nxt
+
+
+def _serve(conn, names: Sequence[str], predraw=None, turns=None, k: int = 0) -> None:
     """Draw ``names`` for every ("plot", records, meta, out_dir, extra) received, answering ("done", path) per
-    file and ("end", None) per request; ("stop",) or a closed pipe ends it."""
+    file and ("end", None) per request; ("stop",) or a closed pipe ends it. ``predraw``: see :func:`_predraw`."""
+    if predraw is not None:
+        _predraw(conn, names, predraw, turns, k)
     while True:
         try:
             msg = conn.recv()
@@ -737,7 +846,7 @@ def _serve(conn, names: Sequence[str]) -> None:
             conn.send(("error", traceback.format_exc()))
 
 
-def _worker(shares: list, fork: bool) -> None:
+def _worker(shares: list, fork: bool, predraw=None, turns=None, first: int = 0) -> None:
     """A drawing process: warms matplotlib up, then (``fork``) forks one process per further (pipe, names)
     share — they inherit the loaded matplotlib, so it is imported once — and serves the first share itself."""
     _warm_up()
@@ -749,12 +858,12 @@ def _worker(shares: list, fork: bool) -> None:
                 for j, (other, _) in enumerate(shares):
                     if j != k:
                         other.close()
-                _serve(conn, names)
+                _serve(conn, names, predraw, turns, first + k)
                 os._exit(0)
             children.append(pid)
         for conn, _ in shares[1:]:
             conn.close()
-    _serve(*shares[0])
+    _serve(*shares[0], predraw, turns, first)
     for pid in children:
         os.waitpid(pid, 0)
 
@@ -770,10 +879,13 @@ class PlotWorkers:
 
     ``with PlotWorkers() as w: ...fly...; w.submit(records, out_dir, meta); ...; paths = w.collect()``
     (or ``w.plot(...)``, both at once). ``processes=0`` draws in this process, in :meth:`collect`. On Linux one process loads matplotlib and forks the others (imported once); elsewhere each is
-    spawned and loads it.
+    spawned and loads it. ``predraw=(labels, meta, ticks)`` (the flight to come): while waiting, the processes
+    build their figures and ticks on a :func:`sample_record`, one process at a time (the flight keeps the
+    other core), so that the real drawing reuses them (:func:`_predraw`).
     """
 
-    def __init__(self, processes: int | None = None) -> None:
+    def __init__(self, processes: int | None = None,
+                 predraw: tuple[Sequence[str], PlotMeta, int] | None = None) -> None:
         self.processes = default_processes() if processes is None else max(0, int(processes))
         self.shares = [tuple(FIGURES)] if self.processes <= 1 else \
             [tuple(n for i, share in enumerate(SHARES) if i % self.processes == k for n in share)
@@ -781,17 +893,19 @@ class PlotWorkers:
         self._conns: list = []
         self._procs: list = []
         self._job: tuple = ()
+        self._senders: list = []
         self.submitted = 0  # figures of the last submit()
         if not self.processes:
             return
         fork = sys.platform.startswith("linux")
         ctx = multiprocessing.get_context("fork" if fork else "spawn")
         pipes = [ctx.Pipe() for _ in self.shares]
+        turns = ctx.Array("i", 1 + len(self.shares)) if predraw is not None else None  # see _predraw
         self._conns = [parent for parent, _ in pipes]
         children = [child for _, child in pipes]
         groups = [list(zip(children, self.shares))] if fork else [[pair] for pair in zip(children, self.shares)]
         for group in groups:
-            proc = ctx.Process(target=_worker, args=(group, fork), daemon=True)
+            proc = ctx.Process(target=_worker, args=(group, fork, predraw, turns, len(self._procs)), daemon=True)
             proc.start()
             self._procs.append(proc)
         for child in children:
@@ -806,13 +920,20 @@ class PlotWorkers:
         extra = [(rmse_by_seed, (seed_runs, meta), "rmse_by_seed.png")] if seed_runs else []
         self._job = (records, out, meta, extra)
         self.submitted = len(FIGURES) + len(extra)
-        for i, conn in enumerate(self._conns):
-            conn.send(("plot", records, meta, out, extra if i == len(self._conns) - 1 else []))
+        # sent from threads: a worker still drawing its sample figure reads the pipe only when that is done,
+        # and the caller need not wait for it
+        self._senders = [threading.Thread(target=conn.send, daemon=True,
+                                          args=(("plot", records, meta, out, extra if i == len(self._conns) - 1
+                                                 else []),)) for i, conn in enumerate(self._conns)]
+        for sender in self._senders:
+            sender.start()
 
     def collect(self, on_done: Callable[[Path], None] | None = None) -> list[Path]:
         """The paths of the submitted figures, in :data:`FIGURES` order, once all are written; ``on_done(path)``
         is called as each file is written."""
         records, out, meta, extra = self._job
+        for sender in self._senders:
+            sender.join()
         paths: list[Path] = []
 
         def done(path) -> None:
@@ -878,4 +999,4 @@ def plot_flights(records: dict[str, FlightRecord], out_dir: str | Path, meta: Pl
 
 __all__ = ["FIGURES", "FigureSpec", "Panel", "Series", "PlotMeta", "PlotWorkers", "Canvas", "plot_flights",
            "rmse_by_seed", "build", "draw", "render", "envelope", "band", "moving_mean", "unwrap_yaw", "robust_ylim",
-           "default_processes"]
+           "default_processes", "sample_record", "write_png"]

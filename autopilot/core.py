@@ -105,13 +105,13 @@ class VehicleCore:
 
     # --- the HIL client --------------------------------------------------------------------------------
     def hil_tick(self, sample: HilSample) -> Actuation:
-        v = self.vehicle
+        v, gcs = self.vehicle, self.gcs
         if sample.gps is not None:
             v.on_gps(sample.gps)
         try:
             meas = sample.measurement  # its time is the sample's (t_us·1e-6 from the wire; the runner's in-process)
             step = v.tick(sample.time_usec * 1e-6 if meas is None else meas.t_s, meas,
-                          gcs_link_alive=self.gcs is not None and self.gcs.gcs_alive())
+                          gcs_link_alive=gcs is not None and gcs.gcs_alive())
         except Exception as exc:  # a bug in the vehicle logic must not cost the plant its reply: hold, count
             self.vehicle_errors += 1
             if self.vehicle_errors == 1:
@@ -120,15 +120,16 @@ class VehicleCore:
             self._pending = TickRecord(sample.time_usec, self._last_act.armed, False, None, sample.measurement, None)
             return self._last_act
         self._last_tick_s = self._clock()
-        self._note_disarm(step.armed)
+        armed = step.armed
+        self._note_disarm(armed)
         sp = step.setpoint
-        self._pending = TickRecord(sample.time_usec, step.armed, step.valid,
-                                   sp.reference if sp is not None else None, sample.measurement, step.command,
+        c = v.commander
+        self._pending = TickRecord(sample.time_usec, armed, step.valid,
+                                   sp.reference if sp is not None else None, meas, step.command,
                                    sp.mode if sp is not None else None,
-                                   v.wind.wind_ned_mps if v.commander.nav.in_air else None)
-        self._last_act = Actuation(step.motor_speeds_rad_s, step.armed)
-        if self.scenario is not None:
-            c = v.commander
+                                   v.wind.wind_ned_mps if c.nav.in_air else None)
+        self._last_act = Actuation(step.motor_speeds_rad_s, armed)
+        if self.scenario is not None and not self.done:
             flown = c.scenario_time_s  # seconds of the scenario flown, at this tick
             if c.scenario_finished or (flown is not None and flown + self._period_s >= self.scenario.duration_s - 1e-9):
                 self.done = True

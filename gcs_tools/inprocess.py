@@ -87,7 +87,7 @@ class InProcessFlight:
         meas = plant.measure()
         measurement = Measurement(t_s=t, position_ned_m=meas.position_ned_m, euler_rad=meas.euler_rad,
                                   gyro_rad_s=meas.gyro_rad_s, accel_mps2=meas.accel_mps2) if sensors_ok else None
-        sample = HilSample(t_us, measurement, gps=gps_fix(meas, t) if meas.gps_new_fix and sensors_ok else None)
+        sample = HilSample(t_us, measurement, None, gps_fix(meas, t) if meas.gps_new_fix and sensors_ok else None)
         act = self.core.hil_tick(sample)
         cmd = act.motor_speeds_rad_s if act.armed else (0.0, 0.0, 0.0, 0.0)
         stepped = plant.step(cmd)

@@ -25,7 +25,7 @@ class Measurement:
     accel_mps2: Vec3 | None = None  # specific force, FRD
 
 
-@dataclass
+@dataclass(slots=True)
 class Reference:
     """A reference with analytic derivatives (what the ASMC needs as feed-forward).
 

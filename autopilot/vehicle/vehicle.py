@@ -285,7 +285,7 @@ class Vehicle:
         self._wind_dt += dt
         if sp.events:
             self._events = (self._events + sp.events)[-MAX_QUEUED_EVENTS:]
-        mission = self.commander.mission
+        mission = self.commander.nav.mission
         if mission.reached:
             self._reached = (self._reached + mission.drain_reached())[-MAX_QUEUED_EVENTS:]
         return VehicleStep(motors, sp.armed, sp, self._command, meas is not None)

@@ -53,6 +53,7 @@ class Link:
         setup_signing(self.conn, signing_key)
         self.mav = self.conn.mav
         self._next_heartbeat = 0.0
+        self._address = None  # the target's address, when several vehicles send to one listening port
         self.target = self._wait_vehicle(wait_s, system_id, signing_key is not None)
 
     def _heartbeat(self) -> None:
@@ -76,12 +77,22 @@ class Link:
                 if signed and not msg.get_signed():
                     raise VehicleError("the vehicle's signatures do not match the --signing-key / SITL_SIGNING_KEY "
                                        "key: a different key")
+                self._pin()
                 return msg.get_srcSystem(), 1
         hint = "" if signing else "; a vehicle with a signing key ignores a tool without it: --signing-key FILE"
         raise VehicleError(f"no vehicle heard on {self.connect} within {wait_s:g} s "
                            f"(is the autopilot running and sending there?{hint})")
 
+    def _pin(self) -> None:
+        """Remember where the target's last datagram came from. A listening (``udpin``) connection answers
+        whoever sent last; with several vehicles on 14550 that is any of them, so :meth:`send` puts the
+        target's address back first (one message a datagram, as the autopilot sends them)."""
+        if getattr(self.conn, "udp_server", False) and getattr(self.conn, "last_address", None):
+            self._address = self.conn.last_address
+
     def send(self, msg) -> None:
+        if self._address is not None:
+            self.conn.last_address = self._address
         self.conn.mav.send(msg)
 
     def recv(self, types: str | Sequence[str], timeout_s: float, where=None):
@@ -99,6 +110,8 @@ class Link:
                 continue
             if target is not None and msg.get_srcSystem() != target[0]:
                 continue
+            if target is not None:
+                self._pin()
             if where is None or where(msg):
                 return msg
 
@@ -215,12 +228,17 @@ def _home(link: Link) -> tuple[float, float, float] | None:
     return None
 
 
-def _command(link: Link, command: int, *params: float) -> int:
-    """COMMAND_LONG with retransmissions (confirmation counts up); returns MAV_RESULT."""
+def _command(link: Link, command: int, *params: float, frame: int | None = None) -> int:
+    """COMMAND_LONG with retransmissions (confirmation counts up), or COMMAND_INT in ``frame`` (params 5/6 in
+    degrees, NaN → INT32_MAX; resent as is); returns MAV_RESULT."""
     sysid, compid = link.target
     p = list(params) + [0.0] * (7 - len(params))
+    xy = [0x7FFFFFFF if math.isnan(v) else int(round(v * 1e7)) for v in p[4:6]]
     for confirmation in range(RETRIES + 1):
-        link.send(link.mav.command_long_encode(sysid, compid, command, confirmation, *p))
+        if frame is None:
+            link.send(link.mav.command_long_encode(sysid, compid, command, confirmation, *p))
+        else:
+            link.send(link.mav.command_int_encode(sysid, compid, frame, command, 0, 0, *p[:4], *xy, p[6]))
         ack = link.recv("COMMAND_ACK", DEFAULT_TIMEOUT_S, where=lambda m: m.command == command)
         if ack is not None and ack.result != link.mavutil.mavlink.MAV_RESULT_IN_PROGRESS:
             return ack.result
@@ -268,7 +286,9 @@ def cmd_run(args, link: Link) -> int:
         result = _command(link, command, *params)
         if result != ml.MAV_RESULT_ACCEPTED:
             raise VehicleError(f"{name} refused (MAV_RESULT {result})")
-    total = len(plan.items)
+    # NAV_RETURN_TO_LAUNCH hands over to Return without a MISSION_ITEM_REACHED (as PX4, and MAVSDK expects):
+    # the return leg is not an item to reach
+    total = sum(1 for it in plan.items if it.command != MavCmd.NAV_RETURN_TO_LAUNCH)
     ends_landed = bool(plan.items) and plan.items[-1].command in (MavCmd.NAV_LAND, MavCmd.NAV_RETURN_TO_LAUNCH)
     start = time.monotonic()
     reached: set[int] = set()
@@ -329,17 +349,26 @@ def run(args) -> int:
             link.close()
 
 
-def register(sub) -> None:
-    p = sub.add_parser("mission", help="upload, download, clear or run a mission (.plan / QGC WPL 110)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def link_arguments() -> argparse.ArgumentParser:
+    """``--connect``, ``--timeout``, ``--vehicle``: how every command that flies one vehicle reaches it (a parent
+    parser for ``sitl mission …`` and ``sitl arm | takeoff | …``)."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
-                        help=f"pymavlink connection (default {DEFAULT_CONNECT}, where the autopilot sends to "
+                        help=f"pymavlink connection (default {DEFAULT_CONNECT}, where every vehicle sends to "
                              f"QGroundControl; or udpout:127.0.0.1:PORT to speak first)")
     common.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="wait this long for the vehicle's HEARTBEAT (default 10)")
-    common.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: the first heard)")
+    common.add_argument("--vehicle", "--sysid", dest="sysid", type=int, default=None, metavar="SYSID",
+                        help="the vehicle's MAVLink system id (sitl up --vehicles N: 1..N; default: the first "
+                             "heard)")
     add_signing_argument(common)
+    return common
+
+
+def register(sub) -> None:
+    p = sub.add_parser("mission", help="upload, download, clear or run a mission (.plan / QGC WPL 110)",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    common = link_arguments()
     msub = p.add_subparsers(dest="mission_command", metavar="ACTION")
     msub.required = True
     up = msub.add_parser("upload", parents=[common], help="upload a .plan or .waypoints file",

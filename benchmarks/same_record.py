@@ -3,8 +3,8 @@
     python -m benchmarks.same_record [REV] [--duration S]
 
 REV (default ``main``) is exported as :mod:`benchmarks.against` does; each tree flies seed 0 with ``fly_inprocess``
-in its own process and saves every array of the FlightRecord (``extra`` ones too); then every array is compared: bit for bit (NaN equal
-to NaN), ``t_s`` to 1e-14 s. Prints one line per differing array and exits 1 if any differs.
+in its own process and saves every array of the FlightRecord (``extra`` ones too); then every array is compared:
+bit for bit (NaN equal to NaN), ``t_s`` to 1e-14 s. Prints one line per differing array and exits 1 if any differs.
 """
 
 from __future__ import annotations

@@ -53,8 +53,7 @@ AUTOPILOT_LOG = LogLayout([
     Group(("ref_vx_mps", "ref_vy_mps", "ref_vz_mps"), _ref(lambda f: tuple(f.velocity_ned_mps), 3), "reference.velocity_ned_mps"),
     Group(("ref_ax_mps2", "ref_ay_mps2", "ref_az_mps2"), _ref(lambda f: tuple(f.acceleration_ned_mps2), 3), "reference.acceleration_ned_mps2"),
     Group(("ref_yaw_rad", "ref_yaw_rate_rad_s", "ref_yaw_acc_rad_s2"),
-          _ref(lambda f: (float(f.yaw_rad), float(f.yaw_rate_rad_s), float(f.yaw_acc_rad_s2)), 3),
-          ("reference.yaw_rad", "reference.yaw_rate_rad_s", "reference.yaw_acc_rad_s2")),
+          _ref(lambda f: (float(f.yaw_rad), float(f.yaw_rate_rad_s), float(f.yaw_acc_rad_s2)), 3)),
     Group(tuple(f"meas_{a}_m" for a in _XYZ), _meas(lambda m: m.position_ned_m), "measurement.position_ned_m"),
     Group(("meas_roll_rad", "meas_pitch_rad", "meas_yaw_rad"), _meas(lambda m: m.euler_rad), "measurement.euler_rad"),
     Group(tuple(f"meas_gyro_{a}_rad_s" for a in _XYZ), _meas(lambda m: m.gyro_rad_s)),
@@ -70,8 +69,7 @@ AUTOPILOT_LOG = LogLayout([
     Group(("torque_roll_nm", "torque_pitch_nm", "torque_yaw_nm"), _cmd(lambda c: tuple(c.torque_nm), 3), "command.torque_nm"),
     Group(tuple(f"motor{i}_rad_s" for i in range(1, 5)), _cmd(lambda c: tuple(c.motor_speeds_rad_s), 4), "command.motor_speeds_rad_s"),
     Group(("desired_roll_rad", "desired_pitch_rad"),
-          _cmd(lambda c: (float(c.diagnostics.desired_roll_rad), float(c.diagnostics.desired_pitch_rad)), 2),
-          ("command.diagnostics.desired_roll_rad", "command.diagnostics.desired_pitch_rad")),
+          _cmd(lambda c: (float(c.diagnostics.desired_roll_rad), float(c.diagnostics.desired_pitch_rad)), 2)),
 ], n_int=3)
 AUTOPILOT_COLUMNS = AUTOPILOT_LOG.columns
 

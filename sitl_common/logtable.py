@@ -9,9 +9,8 @@ Both processes describe their CSV logs with a :class:`LogLayout` (``plant.csv``:
 
 so a column's meaning lives in one place whichever runner flew. A getter returns a tuple (a 1-tuple for a
 single column); ``nan`` where a value is absent. A group may also name the attribute ``path`` its values sit at
-(``"command.diagnostics.z1"``), or one path per column: :meth:`LogLayout.table` then reads them with
-``operator.attrgetter`` at C speed, falling back to the getter for an item that lacks one (an absent part, NaN in
-the row).
+(``"command.diagnostics.z1"``): :meth:`LogLayout.table` then reads them with ``operator.attrgetter`` at C speed,
+falling back to the getter when an item lacks it (an absent part, NaN in the row).
 """
 
 from __future__ import annotations
@@ -27,15 +26,13 @@ NAN = float("nan")
 
 class Group:
     """Columns ``names`` of one item, all read by ``get(item) -> tuple`` (of ``len(names)`` numbers); ``path``:
-    where those numbers are when the item has them all (a sequence of ``len(names)``, or one number), or a tuple of
-    paths, one number per column."""
+    where those numbers are when the item has them all (a sequence of ``len(names)``, or one number)."""
 
     __slots__ = ("names", "get", "path")
 
-    def __init__(self, names: Sequence[str], get: Callable[[Any], tuple] | None = None,
-                 path: str | tuple[str, ...] | None = None):
+    def __init__(self, names: Sequence[str], get: Callable[[Any], tuple] | None = None, path: str | None = None):
         self.names = tuple(names)
-        self.path = (attrgetter(path) if isinstance(path, str) else attrgetter(*path)) if path else None
+        self.path = attrgetter(path) if path else None
         if get is None:  # every item has the path: read it there (a 1-tuple for one column)
             if self.path is None:
                 raise ValueError("a log column group needs a getter or a path")
@@ -44,23 +41,13 @@ class Group:
 
     def values(self, items: Sequence[Any]) -> Iterable[float]:
         """The group's numbers over ``items``, flattened."""
-        if self.path is None:
-            return chain.from_iterable(map(self.get, items))
-        got = self._at_path(items)
-        return got if len(self.names) == 1 else list(chain.from_iterable(got))
-
-    def _at_path(self, items: Sequence[Any]) -> list:
-        """``path`` of each item at C speed; an item lacking a part (None where the path goes on) gets its getter's
-        NaNs. The items are halved around the ones lacking it, so the run before the first measurement (or a
-        dropout) costs a getter call per such item, not per item of the flight."""
-        try:
-            return list(map(self.path, items))
-        except (AttributeError, TypeError):
-            if len(items) == 1:
-                got = self.get(items[0])
-                return [got[0]] if len(self.names) == 1 else [got]
-        mid = len(items) // 2
-        return self._at_path(items[:mid]) + self._at_path(items[mid:])
+        if self.path is not None:
+            try:
+                got = list(map(self.path, items))
+                return got if len(self.names) == 1 else list(chain.from_iterable(got))
+            except (AttributeError, TypeError):  # an absent part somewhere: the getter knows its NaNs
+                pass
+        return chain.from_iterable(map(self.get, items))
 
 
 class LogLayout:

@@ -40,18 +40,18 @@ def test_table_equals_the_csv_rows(flight, which):
         assert np.isnan(meas_x[[40, 41, 42, 100]]).all() and np.isfinite(meas_x[[39, 43, 99, 101]]).all()
 
 
-def test_a_path_per_column_and_absent_parts_anywhere():
+def test_absent_parts_anywhere():
+    """Items lacking the path's part (None) at the start, in the middle and at the end: NaN there, values elsewhere."""
     class Part:
-        def __init__(self, a, b):
-            self.a, self.b = a, b
+        def __init__(self, k):
+            self.ab = (k, -k)
 
     class Item:
         def __init__(self, part):
             self.part = part
 
-    layout = LogLayout([Group(("a", "b"), lambda r: (NAN, NAN) if r.part is None else (r.part.a, r.part.b),
-                              ("part.a", "part.b"))])
-    items = [Item(None if k in (0, 3, 4, 9) else Part(k, -k)) for k in range(10)]
+    layout = LogLayout([Group(("a", "b"), lambda r: (NAN, NAN) if r.part is None else r.part.ab, "part.ab")])
+    items = [Item(None if k in (0, 3, 4, 9) else Part(k)) for k in range(10)]
     table = layout.table(items)
     expected_a = [np.nan if k in (0, 3, 4, 9) else k for k in range(10)]
     np.testing.assert_array_equal(table["a"], expected_a)

@@ -24,7 +24,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.config import CONTROLLER_NAMES, AutopilotConfig
 from autopilot.control.types import CHANNELS
+from autopilot.mavlink import px4_params
 from autopilot.mavlink.param_file import ParamFile
+from autopilot.mavlink.px4_params import BATTERY_ACTION_TO_PX4
 from autopilot.mavlink.service import Peer, SendFn, addressed_to_us
 from autopilot.mavlink.statustext import statustext
 from sitl_common.config import ConfigError, from_dict, to_dict
@@ -43,8 +45,12 @@ assert len(CHANNEL_TAGS) == len(CHANNELS)
 class ParamSpec:
     """One parameter: ``path`` is the dotted config field, ``index`` the element of a tuple field.
 
-    INT32 parameters map integer and bool fields, and string fields through ``choices`` (the value is
-    the index). ``live=False`` marks a value the app applies at the next start, not to the running loop.
+    INT32 parameters map integer and bool fields, string fields through ``choices`` (the value is the
+    index), and float fields marked ``whole`` (whole values only: PX4's INT32 seconds, e.g. COM_DL_LOSS_T).
+    ``wire_values`` maps an integer field to a numbering of another flight stack's (``(field, wire)``
+    pairs; a field value without a pair is sent as itself). ``const`` makes a read-only parameter with no
+    config field (``path`` empty): PX4 parameters ground stations check (SYS_AUTOSTART …); a PARAM_SET of
+    another value is refused. ``live=False`` marks a value the app applies at the next start.
     """
 
     id: str
@@ -57,6 +63,9 @@ class ParamSpec:
     choices: tuple[str, ...] = ()
     live: bool = True
     scale: float = 1.0  # wire value = field value * scale (e.g. rad -> deg for PX4-named params)
+    wire_values: tuple[tuple[int, int], ...] = ()
+    const: float | int | None = None
+    whole: bool = False
 
 
 def _real(pid: str, path: str, lo: float, hi: float, desc: str, index: int | None = None, live: bool = True,
@@ -191,7 +200,11 @@ PARAM_TABLE: tuple[ParamSpec, ...] = tuple([
           "Sensor loss: disarm after K x height/speed + 2 s"),
     _real("BAT_LOW_THR", "failsafe.battery_low", 0.0, 0.99, "Battery low: remaining fraction"),
     _real("BAT_CRIT_THR", "failsafe.battery_critical", 0.0, 0.98, "Battery critical: remaining fraction"),
-    _int("COM_LOW_BAT_ACT", "failsafe.battery_action", 0, 3, "Battery critical action: 0 warn, 1 hold, 2 return, 3 land"),
+    # PX4's numbers on the wire in both profiles (a parameter file means the same in either): 0 warn, 2 land,
+    # 3 return; our 1 (hold) has none and is sent as 1 (a write of 1 is refused)
+    ParamSpec("COM_LOW_BAT_ACT", "failsafe.battery_action", INT32, 0, 3,
+              "Battery critical action: 0 warn, 2 land, 3 return (PX4's numbers)",
+              wire_values=tuple(sorted(BATTERY_ACTION_TO_PX4.items()))),
     _real("COM_OF_LOSS_T", "failsafe.offboard_loss_timeout_s", 0.1, 60.0, "Offboard setpoint loss timeout [s]"),
     _int("OFB_LOSS_ACT", "failsafe.offboard_loss_action", 0, 3, "Offboard loss action: 0 none, 1 hold, 2 return, 3 land"),
     _real("COM_RC_LOSS_T", "failsafe.manual_loss_timeout_s", 0.1, 35.0, "Manual control loss timeout [s]"),
@@ -255,6 +268,30 @@ def is_flight_critical(spec: ParamSpec) -> bool:
     return spec.path in FLIGHT_CRITICAL or spec.path.split(".")[0] in FLIGHT_CRITICAL
 
 
+def _px4_table() -> tuple[ParamSpec, ...]:
+    """PARAM_TABLE as the px4 profile serves it (docs/px4-interface.md §4.3): PX4's types where ours differ
+    (COM_DL_LOSS_T INT32), then every parameter of ``px4_params.PX4_PARAMS`` the table lacks, as a read-only
+    constant holding the value that passes the client's check (a feature that gives one behaviour adds it to
+    PARAM_TABLE on a config field, and the constant gives way)."""
+    changes = {"COM_DL_LOSS_T": {"type": INT32, "whole": True,
+                                 "description": "GCS heartbeat loss timeout [s], whole seconds"}}
+    table = [dataclasses.replace(s, **changes.get(s.id, {})) for s in PARAM_TABLE]
+    have = {s.id for s in table}
+    table += [ParamSpec(p.id, "", p.type, p.default, p.default, f"PX4 compatibility, read-only ({p.reads})",
+                        const=int(p.default) if p.type == INT32 else float(p.default))
+              for p in px4_params.PX4_PARAMS if p.id not in have and p.config_path is None]
+    return tuple(table)
+
+
+#: The px4 profile's parameters (see :func:`_px4_table`).
+PX4_PARAM_TABLE: tuple[ParamSpec, ...] = _px4_table()
+
+
+def param_table(profile: str) -> tuple[ParamSpec, ...]:
+    """The parameters a ``gcs.profile`` serves: px4 → :data:`PX4_PARAM_TABLE`, generic → :data:`PARAM_TABLE`."""
+    return PX4_PARAM_TABLE if profile == "px4" else PARAM_TABLE
+
+
 #: Config fields (dotted path, or a whole section) that are deliberately not parameters -> why.
 NOT_PARAMETERS: dict[str, str] = {
     "hil": "plant link of the process (addresses, ports, lockstep): fixed when the process starts",
@@ -267,6 +304,7 @@ NOT_PARAMETERS: dict[str, str] = {
     "zenoh.config_file": "Zenoh configuration file",
     "zenoh.queue_size": "Zenoh publish queue, allocated when the bridge starts",
     "gcs.enabled": "GCS link set-up, fixed when the process starts",
+    "gcs.profile": "the interface the GCS link presents (px4 or generic), fixed when the process starts",
     "gcs.system_id": "the vehicle's MAVLink identity (PX4's MAV_SYS_ID), fixed when the process starts: a flag "
                      "(--sysid; sitl up --vehicles sets 1..N), not a saved parameter that could clone a vehicle",
     "gcs.listen_host": "GCS link address, fixed when the process starts",
@@ -338,6 +376,10 @@ def check_table(table: Iterable[ParamSpec], config: Any) -> None:
         if not (0 < len(s.id) <= 16) or not s.id.isascii() or s.id in seen:
             raise ValueError(f"parameter {s.id!r}: id must be unique ASCII of 1-16 characters")
         seen.add(s.id)
+        if s.const is not None:
+            if s.path or s.type != (INT32 if isinstance(s.const, int) else REAL32):
+                raise ValueError(f"parameter {s.id}: a constant has no config field and its own type")
+            continue
         try:
             value = _field(config, s.path)
         except AttributeError:
@@ -347,7 +389,8 @@ def check_table(table: Iterable[ParamSpec], config: Any) -> None:
                 raise ValueError(f"parameter {s.id}: {s.path}[{s.index}] does not exist")
             value = value[s.index]
         kind = INT32 if isinstance(value, (bool, int, str)) else REAL32
-        if s.type != kind or (isinstance(value, str) and value not in s.choices):
+        if (s.type != kind and not (s.whole and s.type == INT32 and s.scale == 1.0)) \
+                or (isinstance(value, str) and value not in s.choices):
             raise ValueError(f"parameter {s.id}: type does not match {s.path} ({value!r})")
 
 
@@ -403,12 +446,16 @@ class ParamStore:
     def value(self, index: int) -> float | int:
         """Current value of parameter ``index`` as the wire sees it (int for INT32, float for REAL32)."""
         s = self.specs[index]
+        if s.const is not None:
+            return s.const
         v = _field(self.config, s.path)
         if s.index is not None:
             v = v[s.index]
         if s.choices:
             return s.choices.index(v)
-        return int(v) if s.type == INT32 else float(v) * s.scale
+        if s.wire_values:
+            return dict(s.wire_values).get(int(v), int(v))
+        return int(round(v)) if s.type == INT32 else float(v) * s.scale
 
     def get(self, param_id: str) -> float | int:
         index = self.index_of(param_id)
@@ -422,6 +469,8 @@ class ParamStore:
         if index is None:
             return SetResult(False, f"{param_id}: unknown parameter")
         spec = self.specs[index]
+        if spec.const is not None:
+            return SetResult(value == spec.const, "" if value == spec.const else f"{spec.id}: read-only")
         try:
             new_config = self._with(self.config, {spec.id: value})
         except ConfigError as exc:
@@ -492,10 +541,21 @@ class ParamStore:
             raise ConfigError(f"{spec.id}: must be in [{spec.min:g}, {spec.max:g}] (got {_short(value)})")
         if spec.choices:
             return spec.choices[int(number)]
+        if spec.const is not None:
+            if number != spec.const:
+                raise ConfigError(f"{spec.id}: read-only ({spec.const!r})")
+            return spec.const
+        if spec.wire_values:
+            by_wire = {w: f for f, w in spec.wire_values}
+            if int(number) not in by_wire:
+                raise ConfigError(f"{spec.id}: must be one of {sorted(by_wire)} (got {value!r})")
+            return by_wire[int(number)]
         current = _field(self.config, spec.path)
         current = current[spec.index] if spec.index is not None else current
         if isinstance(current, bool):
             return bool(number)
+        if isinstance(current, float):  # (an INT32 parameter on a float field: whole values, checked above)
+            return number / spec.scale
         return int(number) if spec.type == INT32 else number / spec.scale
 
     def _with(self, config: AutopilotConfig, values: dict[str, float | int]) -> AutopilotConfig:
@@ -507,6 +567,9 @@ class ParamStore:
         groups: dict[str, list[tuple[ParamSpec, Any]]] = {}
         for pid, value in values.items():
             spec = self.specs[self._index[pid]]
+            if spec.const is not None:
+                self._field_value(spec, value)  # (nothing to change; a different value is refused)
+                continue
             groups.setdefault(spec.path.rpartition(".")[0], []).append((spec, self._field_value(spec, value)))
         for parent, changes in groups.items():
             config = _replaced(config, parent, changes)
@@ -735,5 +798,6 @@ class ParamService:
                 self._jobs[peer] = self._jobs.pop(peer)
 
 
-__all__ = ["ParamSpec", "PARAM_TABLE", "NOT_PARAMETERS", "FLIGHT_CRITICAL", "PARAM_GROUPS", "is_flight_critical", "ParamStore", "ParamService", "SetResult",
+__all__ = ["ParamSpec", "PARAM_TABLE", "PX4_PARAM_TABLE", "param_table", "NOT_PARAMETERS", "FLIGHT_CRITICAL",
+           "PARAM_GROUPS", "is_flight_critical", "ParamStore", "ParamService", "SetResult",
            "encode_value", "decode_value", "uncovered_fields", "check_table", "REAL32", "INT32", "CHANNEL_TAGS"]

@@ -13,7 +13,7 @@ import sys
 import time
 
 from autopilot.vehicle.commander import FORCE_MAGIC
-from autopilot.vehicle.modes import SELECTABLE_MODES, decode_custom_mode, mode_from_name
+from autopilot.vehicle.modes import ARDUCOPTER_MODES, SELECTABLE_MODES, decode_custom_mode, mode_from_name
 from gcs_tools.mission_cmd import Link, VehicleError, _command, link_arguments
 from gcs_tools.signing import signing_key
 
@@ -153,6 +153,14 @@ def cmd_rtl(args, link: Link) -> int:
 
 def cmd_mode(args, link: Link) -> int:
     mode = mode_from_name(args.name)
+    if mode.sub_mode == 0 and heartbeat(link).autopilot != link.mavutil.mavlink.MAV_AUTOPILOT_PX4:
+        # the generic profile reads a DO_SET_MODE with sub mode 0 as ArduCopter's mode number (POSHOLD 16)
+        number = next((n for n, m in ARDUCOPTER_MODES.items() if m is mode), None)
+        if number is None:
+            raise VehicleError(f"mode {mode.mavsdk_name}: not selectable by DO_SET_MODE in the generic profile")
+        send(link, f"mode {mode.mavsdk_name} (ArduCopter {number})", link.mavutil.mavlink.MAV_CMD_DO_SET_MODE,
+             float(CUSTOM_MODE_ENABLED), float(number), 0.0)
+        return 0
     send(link, f"mode {mode.mavsdk_name} ({mode.px4_name})", link.mavutil.mavlink.MAV_CMD_DO_SET_MODE,
          float(CUSTOM_MODE_ENABLED), float(mode.main_mode), float(mode.sub_mode))
     return 0

@@ -469,7 +469,7 @@ class GroundStationLink:
         self.store = store if store is not None else ParamStore(config, table=param_table(config.gcs.profile))
         self.store.on_change = self._on_param_change
         self.store.armed = self._armed
-        self.params = ParamService(send, mav, self.store)
+        self.params = ParamService(send, mav, self.store, c_cast=not self.profile.px4)
         self.missions = MissionService(send, mav, mission, set_current=self._on_set_current,
                                        mission_mode=self._mission_mode)
         self.commands = CommandService(send, mav)
@@ -482,7 +482,8 @@ class GroundStationLink:
         # interface: MAVSDK sends a GENERIC vehicle the takeoff altitude above home
         register_vehicle_commands(self.commands, vehicle, self.missions, px4=self.profile.px4)
         # SET_MODE, DO_SET_MODE, the standard-modes protocol
-        self.modes = ModeService(send, mav, vehicle, system_id=config.gcs.system_id)
+        self.modes = ModeService(send, mav, vehicle, system_id=config.gcs.system_id,
+                                 arducopter_numbers=not self.profile.px4)
         self.modes.register_commands(self.commands)
         self.telemetry.requestable[AVAILABLE_MODES_ID] = self.modes.request_available_modes
         self.ftp = FtpRefusal(send, mav, config.gcs.system_id)

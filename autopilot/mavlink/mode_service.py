@@ -9,12 +9,18 @@
   mode; N: mode N; else DENIED), CURRENT_MODE on every change and every :data:`CURRENT_MODE_PERIOD_S`, and
   MAV_CMD_DO_SET_STANDARD_MODE (262; an unknown or non-selectable standard mode → FAILED).
 
+``arducopter_numbers`` (the generic profile): a SET_MODE custom_mode below 65536 (PX4's packed main/sub mode is
+always larger) and a DO_SET_MODE with sub mode (param3) 0 carry ArduCopter's mode number, as pymavlink and MAVProxy
+send them to a generic quadrotor (:data:`~autopilot.vehicle.modes.ARDUCOPTER_MODES`; any other number →
+TEMPORARILY_REJECTED, nothing changed). A DO_SET_MODE with a PX4 sub mode (AUTO.*) is still PX4's.
+
 ``intended_custom_mode`` of CURRENT_MODE is the mode last accepted from a ground station (0 before any); it
 differs from ``custom_mode`` after a failsafe or a mode the commander changed by itself.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -22,7 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.mavlink import standard_modes as sm
 from autopilot.mavlink.commands import CommandOutcome, CommandRequest, CommandService
 from autopilot.mavlink.service import SYSTEM_ID, Peer, SendFn
-from autopilot.vehicle.modes import decode_custom_mode
+from autopilot.vehicle.modes import ARDUCOPTER_MODES, decode_custom_mode
 
 M = mavlink2
 CURRENT_MODE_PERIOD_S = 2.0  #: CURRENT_MODE's steady rate (0.5 Hz, the spec's suggestion)
@@ -37,8 +43,10 @@ class ModeService:
 
     handles = frozenset({"SET_MODE"})
 
-    def __init__(self, send: SendFn, mav, vehicle: Callable, *, modes=sm.PX4_MODES, system_id: int = SYSTEM_ID):
+    def __init__(self, send: SendFn, mav, vehicle: Callable, *, modes=sm.PX4_MODES, system_id: int = SYSTEM_ID,
+                 arducopter_numbers: bool = False):
         self._send = send
+        self.arducopter_numbers = arducopter_numbers
         self.system_id = system_id
         self.mav = mav
         self.vehicle = vehicle
@@ -60,16 +68,29 @@ class ModeService:
             self.counters["refused"] += 1
         return result
 
+    def _set_arducopter_mode(self, base_mode: float, number: float) -> int:
+        """ArduCopter's mode ``number`` → the PX4 main/sub of the mode it maps to; unmapped → refused."""
+        mode = ARDUCOPTER_MODES.get(int(number)) if float(number).is_integer() else None
+        if mode is None:
+            self.counters["refused"] += 1
+            return M.MAV_RESULT_TEMPORARILY_REJECTED
+        return self._set_mode(base_mode, mode.main_mode, mode.sub_mode)
+
     def handle(self, msg, peer: Peer, now_s: float) -> None:
         if msg.get_type() != "SET_MODE" or msg.target_system not in (0, self.system_id):
             return
         self.counters["set_mode"] += 1
-        main, sub = decode_custom_mode(msg.custom_mode)
-        result = self._set_mode(msg.base_mode, main, sub)
+        if self.arducopter_numbers and msg.custom_mode < 65536:
+            result = self._set_arducopter_mode(msg.base_mode, msg.custom_mode)
+        else:
+            main, sub = decode_custom_mode(msg.custom_mode)
+            result = self._set_mode(msg.base_mode, main, sub)
         self._send(self.mav.command_ack_encode(M.MAV_CMD_DO_SET_MODE, result, 0, 0, msg.get_srcSystem(),
                                                msg.get_srcComponent()), peer)
 
     def _cmd_do_set_mode(self, req: CommandRequest) -> int:
+        if self.arducopter_numbers and req.param(3) == 0 and math.isfinite(req.param(2)):
+            return self._set_arducopter_mode(req.param(1), req.param(2))
         return self._set_mode(req.param(1), req.param(2), req.param(3))
 
     def _cmd_set_standard_mode(self, req: CommandRequest) -> int:

@@ -5,7 +5,8 @@ description, path into :class:`autopilot.config.AutopilotConfig`); defaults are 
 :class:`ParamStore` is the typed view onto the config tree (validated writes, atomic persistence);
 :class:`ParamService` speaks the protocol (PARAM_REQUEST_LIST paced, PARAM_REQUEST_READ by id or index,
 PARAM_SET always answered with the current value, broadcast). INT32 values travel *bytewise* in the
-float field (``service.PROTOCOL_CAPABILITIES`` declares PARAM_ENCODE_BYTEWISE). See docs/gcs-protocols.md.
+float field in the px4 profile (AUTOPILOT_VERSION declares PARAM_ENCODE_BYTEWISE), as their float value
+(C-cast, PARAM_ENCODE_C_CAST) in the generic one. See docs/gcs-protocols.md, docs/px4-interface.md §4.
 """
 
 from __future__ import annotations
@@ -656,19 +657,23 @@ def _short(value: Any, limit: int = 40) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-# -- wire encoding (bytewise) -------------------------------------------------------------------------
+# -- wire encoding (bytewise, or C-cast in the generic profile) ---------------------------------------
 
-def encode_value(value: float | int, param_type: int) -> float:
-    """The float carried in PARAM_VALUE.param_value: REAL32 as is, INT32 bytewise (its bits)."""
-    if param_type == INT32:
+def encode_value(value: float | int, param_type: int, c_cast: bool = False) -> float:
+    """The float carried in PARAM_VALUE.param_value: REAL32 as is, INT32 bytewise (its bits) or, ``c_cast``
+    (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST, the generic profile), the integer's float value."""
+    if param_type == INT32 and not c_cast:
         return struct.unpack("<f", struct.pack("<i", int(value)))[0]
     return float(value)
 
 
-def decode_value(wire: float, param_type: int) -> float | int:
-    """Inverse of :func:`encode_value`."""
-    if param_type == INT32:
+def decode_value(wire: float, param_type: int, c_cast: bool = False) -> float | int:
+    """Inverse of :func:`encode_value` (C-cast: a whole float is that integer; any other value is returned as the
+    float, which the store refuses for an INT32)."""
+    if param_type == INT32 and not c_cast:
         return struct.unpack("<i", struct.pack("<f", wire))[0]
+    if param_type == INT32 and math.isfinite(wire) and wire == int(wire):
+        return int(wire)
     return wire
 
 
@@ -704,8 +709,9 @@ class ParamService:
     handles = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
 
     def __init__(self, send: SendFn, mav, store: ParamStore, *, list_rate_hz: float = 400.0, burst: int = 8,
-                 max_set_rate_hz: float = 100.0):
+                 max_set_rate_hz: float = 100.0, c_cast: bool = False):
         self._send = send
+        self.c_cast = c_cast  #: INT32 values as their float value (the generic profile) rather than bytewise
         self.mav = mav
         self.store = store
         self.list_rate_hz = list_rate_hz
@@ -721,7 +727,7 @@ class ParamService:
 
     def value_message(self, index: int):
         s = self.store.specs[index]
-        return self.mav.param_value_encode(s.id.encode("ascii"), encode_value(self.store.value(index), s.type),
+        return self.mav.param_value_encode(s.id.encode("ascii"), encode_value(self.store.value(index), s.type, self.c_cast),
                                            s.type, len(self.store), index)
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
@@ -762,7 +768,8 @@ class ParamService:
         if msg.param_type != spec.type:
             result = SetResult(False, f"{pid}: wrong type {msg.param_type} (expected {spec.type})")
         else:
-            result = self.store.set(pid, decode_value(msg.param_value, spec.type), persist=False)
+            result = self.store.set(pid, decode_value(msg.param_value, spec.type, self.c_cast),
+                                    persist=False)
         self.counters["accepted" if result.accepted else "refused"] += 1
         if not result.accepted:
             self.last_refusal = result.reason

@@ -5,7 +5,9 @@ autopilot MAV_AUTOPILOT_PX4 with base_mode flags per mode as PX4 sets them, AUTO
 interface level emulated, and the PX4 parameter table (:func:`autopilot.mavlink.params.param_table`). This is
 PX4's interface emulated by another autopilot, not PX4: the project's own version travels in
 ``middleware_sw_version`` and ``flight_custom_version``. ``generic`` is the interface before the PX4 work:
-MAV_AUTOPILOT_GENERIC, the AUTO flags in every mode, the package version as flight_sw_version.
+MAV_AUTOPILOT_GENERIC, the AUTO flags in every mode, the package version as flight_sw_version; there, as
+pymavlink and MAVProxy expect of a generic quadrotor, integer parameters travel C-cast and mode requests below
+65536 are ArduCopter's mode numbers (:data:`autopilot.vehicle.modes.ARDUCOPTER_MODES`).
 """
 
 from __future__ import annotations
@@ -53,6 +55,14 @@ class GcsProfile:
 
     def base_mode(self, armed: bool, mode: FlightMode) -> int:
         return base_mode(armed, mode if self.mode_flags else None)
+
+    def capabilities(self, implemented: int) -> int:
+        """AUTOPILOT_VERSION.capabilities: ``implemented`` with the parameter encoding of this profile — px4
+        PARAM_ENCODE_BYTEWISE (as PX4), generic PARAM_ENCODE_C_CAST (what pymavlink/MAVProxy assume for a
+        non-PX4 autopilot; QGC picks its encoding from these bits)."""
+        bytewise, c_cast = (mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+                            mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+        return (implemented & ~(bytewise | c_cast)) | (bytewise if self.px4 else c_cast)
 
     def flight_sw_version(self) -> int:
         """px4: the PX4 interface level emulated (1.15.0 OFFICIAL); generic: the package version."""

@@ -388,11 +388,12 @@ def wind_cov(mav, snap: VehicleSnapshot):
 
 
 def autopilot_version(mav, system_id: int = SYSTEM_ID, profile: GcsProfile = PROFILES["px4"]):
-    """AUTOPILOT_VERSION: capabilities = service.PROTOCOL_CAPABILITIES (what is implemented); versions per profile
+    """AUTOPILOT_VERSION: capabilities = service.PROTOCOL_CAPABILITIES (what is implemented; the parameter encoding
+    bit per profile); versions per profile
     (px4: flight_sw_version 1.15.0, the PX4 interface emulated; the project's own in middleware_sw_version and
     flight_custom_version)."""
     zeros8 = [0] * 8
-    return mav.autopilot_version_encode(PROTOCOL_CAPABILITIES, profile.flight_sw_version(),
+    return mav.autopilot_version_encode(profile.capabilities(PROTOCOL_CAPABILITIES), profile.flight_sw_version(),
                                         profile.middleware_sw_version(), 0, 0, profile.flight_custom_version(),
                                         zeros8, zeros8, 0, 0, system_id, [0] * 18)
 

@@ -96,6 +96,17 @@ class FlightMode(enum.Enum):
 SELECTABLE_MODES = (FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.MISSION, FlightMode.RETURN, FlightMode.LAND,
                     FlightMode.OFFBOARD, FlightMode.POSCTL)
 
+#: ArduCopter's mode numbers (pymavlink ``mode_mapping_acm``) as the generic profile maps them: what pymavlink and
+#: MAVProxy send a MAV_AUTOPILOT_GENERIC quadrotor (SET_MODE custom_mode, DO_SET_MODE param2). Any other → refused.
+ARDUCOPTER_MODES = {3: FlightMode.MISSION,  # AUTO
+                    4: FlightMode.HOLD,  # GUIDED (no guided mode here: hold where it is)
+                    5: FlightMode.HOLD,  # LOITER
+                    6: FlightMode.RETURN,  # RTL
+                    9: FlightMode.LAND,  # LAND
+                    16: FlightMode.POSCTL,  # POSHOLD
+                    17: FlightMode.HOLD,  # BRAKE
+                    21: FlightMode.RETURN}  # SMART_RTL
+
 #: Extra names accepted by :func:`mode_from_name` (pymavlink's ``px4_map`` keys), normalised.
 _ALIASES = {"loiter": FlightMode.HOLD, "rtl": FlightMode.RETURN, "return": FlightMode.RETURN}
 
@@ -150,4 +161,4 @@ def base_mode(armed: bool, mode: FlightMode | None = None) -> int:
 
 
 __all__ = ["Px4MainMode", "Px4AutoSubMode", "Px4PosctlSubMode", "FlightMode", "SELECTABLE_MODES", "encode_custom_mode",
-           "decode_custom_mode", "mode_from_px4", "mode_from_name", "base_mode"]
+           "decode_custom_mode", "mode_from_px4", "ARDUCOPTER_MODES", "mode_from_name", "base_mode"]

@@ -765,7 +765,10 @@ class ParamService:
             self.counters["unknown_id"] += 1
             return
         spec = self.store.specs[index]
-        if msg.param_type != spec.type:
+        # C-cast: a REAL32 PARAM_SET of an INT32 is its value, as ArduPilot reads it (MAVProxy and pymavlink send
+        # a non-PX4 vehicle's integers as REAL32 floats); a fraction is then refused by the store
+        c_cast_float = self.c_cast and spec.type == INT32 and msg.param_type == REAL32
+        if msg.param_type != spec.type and not c_cast_float:
             result = SetResult(False, f"{pid}: wrong type {msg.param_type} (expected {spec.type})")
         else:
             result = self.store.set(pid, decode_value(msg.param_value, spec.type, self.c_cast),

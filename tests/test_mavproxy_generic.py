@@ -3,7 +3,8 @@
 With MAV_AUTOPILOT_GENERIC, MAVProxy and pymavlink use ArduCopter's mode table (``mode LOITER`` → DO_SET_MODE
 param2 5) and read integer parameters C-cast. One vehicle (plant + autopilot, paced lockstep at real time) is shared
 by the module: on the ground an integer ``param set`` / ``param show``, then a takeoff, a mission uploaded, and
-``mode AUTO``, ``mode LOITER``, a refused ``mode ACRO`` and ``rtl`` each seen in the HEARTBEAT.
+``mode AUTO``, ``mode LOITER``, SET_MODE with ArduCopter's POSHOLD and PX4's packed Hold, a refused ``mode ACRO``
+and ``rtl``, each seen in the HEARTBEAT.
 """
 
 from __future__ import annotations
@@ -112,6 +113,14 @@ def test_mavproxy_mode_auto_loiter_and_rtl_take_effect(vehicle):
         link.close()
     _mavproxy_mode(vehicle, "mode AUTO", FlightMode.MISSION)  # ArduCopter 3
     _mavproxy_mode(vehicle, "mode LOITER", FlightMode.HOLD)  # 5
+    # SET_MODE (#11) with ArduCopter's POSHOLD (16) → Position (sticks needed), with PX4's packed Hold → Hold
+    gcs.sticks = True
+    time.sleep(0.5)
+    gcs.send("set_mode", 1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 16)
+    assert gcs.wait(lambda: gcs.mode() == FlightMode.POSCTL.custom_mode, 5.0)
+    gcs.send("set_mode", 1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, FlightMode.HOLD.custom_mode)
+    assert gcs.wait(lambda: gcs.mode() == FlightMode.HOLD.custom_mode, 5.0)
+    gcs.sticks = False
     gcs.drain(gcs.acks)
     n = len(mp.lines)
     mp.send("mode ACRO")  # 1: no such mode here → refused, nothing changed

@@ -84,8 +84,9 @@ def test_integer_parameters_are_c_cast_and_mavproxy_sets_them(vehicle):
     n = len(mp.lines)
     mp.send("param show NAV_YAW_TRACK")
     assert mp.expect(rf"NAV_YAW_TRACK\s+{after}(\.0)?\s*$", 5.0, n), mp.close()
-    mp.send("param set NAV_YAW_TRACK 0.5")  # a fraction of an integer: refused, the value kept
-    time.sleep(1.0)
+    n = len(mp.lines)
+    mp.send("param set NAV_YAW_TRACK 0.5")  # a fraction of an integer: refused with its reason, the value kept
+    assert mp.expect(r"NAV_YAW_TRACK: must be an integer", 5.0, n), mp.close()
     assert _read_int(gcs, "NAV_YAW_TRACK") == (M.MAV_PARAM_TYPE_INT32, float(after))
 
 

@@ -727,8 +727,8 @@ class ParamService:
 
     def value_message(self, index: int):
         s = self.store.specs[index]
-        return self.mav.param_value_encode(s.id.encode("ascii"), encode_value(self.store.value(index), s.type, self.c_cast),
-                                           s.type, len(self.store), index)
+        wire = encode_value(self.store.value(index), s.type, self.c_cast)
+        return self.mav.param_value_encode(s.id.encode("ascii"), wire, s.type, len(self.store), index)
 
     def handle(self, msg, peer: Peer, now_s: float) -> None:
         if not addressed_to_us(msg, self.mav.srcSystem):

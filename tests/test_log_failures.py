@@ -91,9 +91,11 @@ def small_disk(tmp_path):
 
 
 def _start_pair(tmp_path: Path, disk: Path) -> tuple[subprocess.Popen, subprocess.Popen]:
-    """A plant and an autopilot flying lockstep until signalled, their logs on ``disk``, their output not."""
-    plant = spawn_logged(["-m", "sitl_plant", "--port", "0", "--seed", "1", "--log-dir", str(disk / "plant")],
-                         tmp_path / "plant.log")
+    """A plant and an autopilot flying paced lockstep until signalled, their logs on ``disk``, their output not."""
+    # paced at 15x: the 60 s scenario outlasts the test (unpaced, an idle machine flies it in ~2 s and the
+    # autopilot exits at its end), and the logs still fill the disk within the first seconds
+    plant = spawn_logged(["-m", "sitl_plant", "--port", "0", "--seed", "1", "--paced", "--speed-factor", "15",
+                          "--log-dir", str(disk / "plant")], tmp_path / "plant.log")
     port = int(wait_ready(plant, tmp_path / "plant.log", PLANT_READY, "sitl-plant").group(2))
     autopilot = spawn_logged(["-m", "autopilot", "--plant", f"127.0.0.1:{port}", "--bind", "127.0.0.1:0",
                               "--scenario", "paper", "--no-gcs", "--no-zenoh", "--log-dir", str(disk / "autopilot")],
@@ -115,7 +117,7 @@ def _sigterm_exit_s(proc: subprocess.Popen) -> float:
 def test_a_disk_that_fills_up_during_the_flight_stops_no_process(tmp_path, small_disk):
     plant, autopilot = _start_pair(tmp_path, small_disk)
     try:
-        time.sleep(2.0)  # lockstep: tens of seconds of flight; the disk is full after the first few
+        time.sleep(2.0)  # ~30 s of flight; the disk is full after the first few
         assert plant.poll() is None and autopilot.poll() is None
         df = os.statvfs(small_disk)
         assert df.f_bavail * df.f_frsize < 8192  # it did fill up
@@ -130,7 +132,7 @@ def test_a_disk_that_fills_up_during_the_flight_stops_no_process(tmp_path, small
     out = (tmp_path / "plant.log").read_text()
     assert plant.returncode == 0 and "Traceback" not in out
     assert out.count("log plant.csv disabled") == 1 and "No space left on device" in out
-    ticks = int(re.search(r"summary \(lockstep\): (\d+) ticks", out).group(1))
+    ticks = int(re.search(r"summary \(\w+\): (\d+) ticks", out).group(1))
     assert ticks > 1000  # it flew on, long after the disk was full
     assert "cannot write plant_summary.json" in out or (small_disk / "plant" / "plant_summary.json").exists()
     ap_out = (tmp_path / "autopilot.log").read_text()

@@ -19,7 +19,8 @@ from autopilot.vehicle.mission import MissionItem
 from autopilot.vehicle.modes import FlightMode
 from gcs_tools.launch import TwoProcessFlight
 from gcs_tools.mission_cmd import Link, MissionClient
-from test_px4_interface import Gcs, MavProxy
+from mavproxy_client import MavProxy
+from test_px4_interface import Gcs
 
 GCS_PORT, MAVPROXY_PORT, LINK_PORT = 25330, 25331, 25332
 
@@ -36,7 +37,7 @@ def vehicle(tmp_path_factory):
                                            "takeoff_alt_m": 3.0}})
     gcs = Gcs(GCS_PORT)
     flight.start()
-    mp = MavProxy(MAVPROXY_PORT, out)
+    mp = MavProxy(MAVPROXY_PORT, out, "--source-system=253", state_dir=out)
     try:
         assert gcs.wait(lambda: "GLOBAL_POSITION_INT" in gcs.last and "HOME_POSITION" in gcs.last, 30.0), \
             "no position/home from the vehicle"

@@ -33,28 +33,18 @@ from autopilot.mavlink.profile import encode_version, package_version
 from autopilot.mavlink.service import PROTOCOL_CAPABILITIES
 from autopilot.vehicle.modes import SELECTABLE_MODES, FlightMode, decode_custom_mode
 from gcs_tools.launch import TwoProcessFlight, kill_group
+from mavproxy_client import MavProxy
 
 REPO = Path(__file__).resolve().parent.parent
 GCS_PORT = 25320  # the vehicle's stream to our pymavlink ground station
 MAVPROXY_PORT = 25321  # … and to MAVProxy
 GENERIC_PORT = 25322  # the generic-profile autopilot's stream
-MAVPROXY_VERSION = "1.8.75"
 CUSTOM, ARMED = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, M.MAV_MODE_FLAG_SAFETY_ARMED
 AUTO_FLAGS = M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
 POSCTL_FLAGS = M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED \
     | M.MAV_MODE_FLAG_GUIDED_ENABLED
 OFFBOARD_BITS = (M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                  | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT)
-
-
-def mavproxy_path() -> Path:
-    """``.venv/mavproxy``: MAVProxy installed there by ``make`` (``pip install --target``, without its GUI
-    dependencies: headless, the GUI modules are never loaded; tests/test_signing.py uses the same install)."""
-    target = Path(sys.prefix) / "mavproxy"
-    if not (target / f"mavproxy-{MAVPROXY_VERSION}.dist-info").is_dir():
-        pytest.fail(f"MAVProxy {MAVPROXY_VERSION} is not in {target}: run make (or {sys.executable} -m pip install "
-                    f"--no-deps --target {target} mavproxy=={MAVPROXY_VERSION} pyserial defusedxml pynmeagps)")
-    return target
 
 
 class Gcs:
@@ -349,51 +339,6 @@ def test_pymavlink_set_mode_loiter_and_posctl(vehicle):
     assert gcs.conn.flightmode == "POSCTL"
 
 
-class MavProxy:
-    """MAVProxy 1.8.75 headless, on the vehicle's stream, fed commands through stdin; stdout collected."""
-
-    def __init__(self, port: int, state_dir: Path):
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(mavproxy_path()), str(REPO)]))
-        self.proc = subprocess.Popen(
-            [sys.executable, str(mavproxy_path() / "bin" / "mavproxy.py"), f"--master=udpin:127.0.0.1:{port}",
-             f"--state-basedir={state_dir}", "--source-system=253"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-            cwd=state_dir, start_new_session=True)
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip())
-
-    def send(self, line: str) -> None:
-        self.proc.stdin.write(line + "\n")
-        self.proc.stdin.flush()
-
-    def expect(self, pattern: str, timeout_s: float, start: int = 0) -> str | None:
-        import re
-
-        rx = re.compile(pattern)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for line in self.lines[start:]:
-                if rx.search(line):
-                    return line
-            time.sleep(0.05)
-        return None
-
-    def close(self) -> str:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                pass
-        kill_group(self.proc)
-        return "\n".join(self.lines[-30:])
-
-
 def _read_param(gcs: Gcs, pid: str) -> tuple[int, int | float] | None:
     """PARAM_REQUEST_READ by id → (type, decoded value), or None without an answer within 1 s."""
     gcs.drain(gcs.inbox)
@@ -411,7 +356,7 @@ def _read_param(gcs: Gcs, pid: str) -> tuple[int, int | float] | None:
 
 def test_mavproxy_integer_parameters_and_mode_changes(vehicle, tmp_path):
     gcs = vehicle["gcs"]
-    mp = MavProxy(MAVPROXY_PORT, tmp_path)
+    mp = MavProxy(MAVPROXY_PORT, tmp_path, "--source-system=253", state_dir=tmp_path)
     try:
         # FTP is NAKed, so MAVProxy falls back to PARAM_REQUEST_LIST at once and gets every parameter
         t0 = time.monotonic()

@@ -20,13 +20,9 @@ for an orderly empty answer; with the bits it asks for the full transfer (it tig
 from __future__ import annotations
 
 import math
-import os
 import struct
-import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
@@ -35,6 +31,7 @@ from pymavlink.dialects.v20 import common as M
 from autopilot.config import GcsParams
 from autopilot.mavlink.px4_params import qgc_setup_incomplete
 from gcs_tools.launch import TwoProcessFlight
+from mavproxy_client import MavProxy
 
 #: QGroundControl flies a vehicle with these sequences only through its PX4 plugin, i.e. with the PX4 profile
 #: (gcs.profile px4: MAV_AUTOPILOT_PX4, SET_MODE, the setup parameters, PX4's NAV_TAKEOFF altitude — the px4a
@@ -445,46 +442,6 @@ def test_start_mission_then_rtl(qgc):
     assert not any("Failsafe" in t for t in qgc.texts), qgc.texts
 
 
-class MavProxy:
-    """``mavproxy.py`` headless, its commands written to stdin, its stdout collected (own process group)."""
-
-    def __init__(self, port: int, state_dir: Path):
-        exe = Path(sys.executable).with_name("mavproxy.py")
-        self.lines: list[str] = []
-        self.proc = subprocess.Popen([sys.executable, str(exe), f"--master=udpin:127.0.0.1:{port}",
-                                      f"--state-basedir={state_dir}", "--source-system=254"],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, cwd=state_dir, start_new_session=True,
-                                     env=dict(os.environ, PYTHONUNBUFFERED="1"))
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip())
-
-    def send(self, line: str) -> None:
-        self.proc.stdin.write(line + "\n")
-        self.proc.stdin.flush()
-
-    def wait_for(self, text: str, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if any(text in line for line in self.lines):
-                return True
-            time.sleep(0.1)
-        return False
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            try:
-                self.send("exit")
-                self.proc.wait(timeout=3.0)
-            except (OSError, subprocess.TimeoutExpired):
-                os.killpg(self.proc.pid, 9)
-                self.proc.wait(timeout=5.0)
-
-
 def test_mavproxy_wp_load_does_not_fly_the_files_home_line(qgc):
     """MAVProxy's ``wp load`` uploads a QGC WPL 110 file as it is, line 0 (home: frame GLOBAL, current 1, the
     ground's AMSL) included. That item is the planned home: the mission starts at item 1 — no descent to the
@@ -503,7 +460,7 @@ def test_mavproxy_wp_load_does_not_fly_the_files_home_line(qgc):
                    f"{ps[5]:.8f}", f"{ps[6]:.6f}", "1"]) + "\n" for seq, cur, frame, cmd, *ps in rows))
     state = qgc.out / "mavproxy"
     state.mkdir(exist_ok=True)
-    mavproxy = MavProxy(MAVPROXY_PORT, state)
+    mavproxy = MavProxy(MAVPROXY_PORT, state, "--source-system=254", state_dir=state)
     try:
         assert mavproxy.wait_for("Detected vehicle", 20.0) or mavproxy.wait_for("online system", 1.0), \
             mavproxy.lines[-10:]

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import math
 import os
 import re
 import socket
@@ -33,6 +32,7 @@ from gcs_tools.launch import TwoProcessFlight  # noqa: E402
 from sitl_common.config import ConfigError  # noqa: E402
 from sitl_common.mavlink_signing import Signing, key_from_text, read_key_file, timestamp_from_unix  # noqa: E402
 from sitl_common.mavlink_wire import DatagramDecoder, FrameEncoder, TlogWriter  # noqa: E402
+from mavproxy_client import MavProxy  # noqa: E402
 
 PASSPHRASE = "correct-horse-battery-staple"  # one word: MAVProxy splits its command line
 KEY = hashlib.sha256(PASSPHRASE.encode()).digest()  # what MAVProxy's `signing setup PASSPHRASE` derives
@@ -549,69 +549,32 @@ def test_one_shot_sitl_commands_are_no_ground_station_to_lose_but_a_silent_one_i
 
 
 # ============================================================================================ MAVProxy
-MAVPROXY_VERSION = "1.8.75"
 NEW_PASSPHRASE = "a-new-passphrase"
-
-
-def mavproxy_path() -> Path:
-    """``.venv/mavproxy``: MAVProxy installed there by ``make`` (without its GUI dependencies)."""
-    target = Path(sys.prefix) / "mavproxy"
-    if not (target / f"mavproxy-{MAVPROXY_VERSION}.dist-info").is_dir():
-        pytest.fail(f"MAVProxy {MAVPROXY_VERSION} is not in {target}: run make (or {sys.executable} -m pip install "
-                    f"--no-deps --target {target} mavproxy=={MAVPROXY_VERSION} pyserial defusedxml pynmeagps)")
-    return target
-
-
-class MavProxy:
-    """MAVProxy on the vehicle's stream port, its commands written to its console (stdin)."""
-
-    def __init__(self, vehicle, port: int):
-        env = dict(os.environ, PYTHONPATH=str(mavproxy_path()), PYTHONUNBUFFERED="1")
-        self.log_path = vehicle["out"] / "mavproxy.log"
-        self._log = open(self.log_path, "w")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}", "--mav20", "--no-state",
-             "--default-modules=signing,arm", "--target-system=1", "--target-component=1"],
-            cwd=vehicle["out"], env=env, stdin=subprocess.PIPE, stdout=self._log, stderr=subprocess.STDOUT, text=True,
-            start_new_session=True)
-
-    def command(self, line: str) -> None:
-        self.proc.stdin.write(line + "\n")
-        self.proc.stdin.flush()
-
-    def output(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, 9)
-            self.proc.wait(timeout=10.0)
-        self._log.close()
 
 
 def test_mavproxy_signing_module_arms_and_sets_up_a_new_key(vehicle):
     mon = vehicle["monitor"]
     on_the_ground(mon)
-    proxy = MavProxy(vehicle, STREAM_PORT)
+    proxy = MavProxy(STREAM_PORT, vehicle["out"], "--mav20", "--default-modules=signing,arm", "--target-system=1",
+                     "--target-component=1")
     try:
         assert mon.wait(lambda: "Detected vehicle" in proxy.output() or "online system" in proxy.output(), 20.0), \
             proxy.output()
-        proxy.command("arm throttle")  # unsigned: refused
+        proxy.send("arm throttle")  # unsigned: refused
         time.sleep(1.5)
         assert not mon.armed, proxy.output()
-        proxy.command(f"signing key {PASSPHRASE}")  # the vehicle's key: signed from now on
-        proxy.command("arm throttle")
+        proxy.send(f"signing key {PASSPHRASE}")  # the vehicle's key: signed from now on
+        proxy.send("arm throttle")
         assert mon.wait(lambda: mon.armed, 5.0), proxy.output()
-        proxy.command("disarm")
+        proxy.send("disarm")
         assert mon.wait(lambda: not mon.armed, 5.0), proxy.output()
-        proxy.command(f"signing setup {NEW_PASSPHRASE}")  # SETUP_SIGNING, signed with the current key
+        proxy.send(f"signing setup {NEW_PASSPHRASE}")  # SETUP_SIGNING, signed with the current key
         new_key = hashlib.sha256(NEW_PASSPHRASE.encode()).digest()
         assert mon.wait(lambda: vehicle["key_file"].read_text().strip() == new_key.hex(), 5.0), proxy.output()
         time.sleep(0.6)  # the same arm within 0.5 s of the last would be taken as its duplicate (commands.py)
-        proxy.command("arm throttle")
+        proxy.send("arm throttle")
         assert mon.wait(lambda: mon.armed, 5.0), proxy.output()
-        proxy.command("disarm")
+        proxy.send("disarm")
         assert mon.wait(lambda: not mon.armed, 5.0), proxy.output()
     finally:
         proxy.close()

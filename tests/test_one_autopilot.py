@@ -22,7 +22,10 @@ SEED = 6
 
 def test_a_spoof_and_a_second_autopilot_cannot_steal_the_vehicle(tmp_path):
     reference = fly_two_process(tmp_path / "reference", seed=SEED, duration_s=4.0)
-    silence = {"link": {"takeover_silence_s": 0.5}}
+    # long enough that a stall of the flying autopilot on a loaded machine (a CPU hog on every core: 0.5 s
+    # happens) is no silence
+    silence_s = 2.0
+    silence = {"link": {"takeover_silence_s": silence_s}}
     second_log = tmp_path / "second.log"
     second = None
     with TwoProcessFlight(tmp_path / "flight", seed=SEED, duration_s=4.0, paced=True,
@@ -48,7 +51,7 @@ def test_a_spoof_and_a_second_autopilot_cannot_steal_the_vehicle(tmp_path):
     art = flight.artifacts
     out = art.plant_log.read_text()
     takeovers = re.findall(r"autopilot at 127\.0\.0\.1:(\d+) takes over from .* \(silent for ([\d.]+) s\)", out)
-    assert len(takeovers) == 1 and int(takeovers[0][0]) == second_port and float(takeovers[0][1]) >= 0.5
+    assert len(takeovers) == 1 and int(takeovers[0][0]) == second_port and float(takeovers[0][1]) >= silence_s
     plant, _ = art.summaries()
     assert plant["bad_input"]["not_peer_heartbeat"] >= 20  # the spoof and the second autopilot, dropped
     assert plant["ticks"] == 400 and plant["held_ticks"] == 0

@@ -270,11 +270,27 @@ def test_mission(vehicle):
     assert mon.wait(lambda: not mon.armed, 30.0)
 
 
+def start_offboard_example(vehicle, name: str) -> Example:
+    """The example running in Offboard. Run once more if MAVSDK refused its own start with NO_SETPOINT_SET:
+    its offboard plugin dropped the setpoint the example had just set, before any offboard command reached the
+    vehicle (a client-side race, seen in 1 run of ~6 here); a second refusal fails the test."""
+    mon = vehicle["monitor"]
+    for attempt in range(2):
+        ex = Example(vehicle, name)
+        if mon.wait(lambda: mon.custom_mode == OFFBOARD or ex.proc.poll() is not None, 60.0) \
+                and mon.custom_mode == OFFBOARD:
+            return ex
+        out = ex.output()
+        ex.close()
+        assert attempt == 0 and "NO_SETPOINT_SET" in out, out
+        on_the_ground(vehicle)
+    raise AssertionError("unreachable")
+
+
 def test_offboard_position_ned(vehicle):
     on_the_ground(vehicle)
     mon = vehicle["monitor"]
-    with Example(vehicle, "offboard_position_ned") as ex:
-        assert mon.wait(lambda: mon.custom_mode == OFFBOARD, 60.0), ex.output()
+    with start_offboard_example(vehicle, "offboard_position_ned") as ex:
         assert mon.wait(lambda: mon.position()[2] > 4.7, 15.0)  # (0, 0, −5): 5 m up
         assert ex.wait(90.0) == 0, ex.output()
         out = ex.output()
@@ -289,8 +305,7 @@ def test_offboard_position_ned(vehicle):
 def test_offboard_velocity_ned(vehicle):
     on_the_ground(vehicle)
     mon = vehicle["monitor"]
-    with Example(vehicle, "offboard_velocity_ned") as ex:
-        assert mon.wait(lambda: mon.custom_mode == OFFBOARD, 60.0), ex.output()
+    with start_offboard_example(vehicle, "offboard_velocity_ned") as ex:
         assert mon.wait(lambda: mon.position()[2] > 5.0, 10.0)  # up at 2 m/s for 4 s
         assert ex.wait(90.0) == 0, ex.output()
         out = ex.output()

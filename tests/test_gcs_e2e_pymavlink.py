@@ -156,7 +156,8 @@ def test_sitl_mission_run_flies_the_plan(vehicle):
     assert r.returncode == 0, r.stdout + r.stderr
     # the RTL item hands over to Return (no MISSION_ITEM_REACHED): not an item missed
     assert "6/6 items reached" in r.stdout and "landed and disarmed" in r.stdout
-    assert "max altitude 12.0 m" in r.stdout  # 10 m items, 12 m corner; the RTL altitude is 12 m here
+    top = re.search(r"max altitude ([\d.]+) m", r.stdout)  # 10 m items, 12 m corner; the RTL altitude is 12 m here
+    assert top is not None and abs(float(top.group(1)) - 12.0) <= 0.2, r.stdout  # (11.9 m on a run: the tracking)
 
 
 def test_sitl_takeoff_mode_and_land(vehicle):

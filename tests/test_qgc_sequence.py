@@ -28,17 +28,12 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
-from autopilot.config import GcsParams
 from autopilot.mavlink.px4_params import qgc_setup_incomplete
 from gcs_tools.launch import TwoProcessFlight
 from mavproxy_client import MavProxy
 
 #: QGroundControl flies a vehicle with these sequences only through its PX4 plugin, i.e. with the PX4 profile
-#: (gcs.profile px4: MAV_AUTOPILOT_PX4, SET_MODE, the setup parameters, PX4's NAV_TAKEOFF altitude — the px4a
-#: branch). Before it is merged the module is skipped; it runs by itself once it is.
-pytestmark = pytest.mark.skipif(not hasattr(GcsParams, "profile"),
-                                reason="needs gcs.profile px4 (MAV_AUTOPILOT_PX4, SET_MODE: the px4a branch)")
-
+#: (gcs.profile px4, the default: MAV_AUTOPILOT_PX4, SET_MODE, the setup parameters, PX4's NAV_TAKEOFF altitude).
 QGC_PORT = 25230  # where the autopilot sends its stream; QGC listens (udpin) there (test ports 25000-25999)
 MAVPROXY_PORT = 25231  # a second output, where MAVProxy listens
 HOME = (47.397742, 8.545594, 488.0)  # the plant's default home
